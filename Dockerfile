@@ -17,11 +17,14 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     TASKGRASP_STORE_DIR=/data \
     TASKGRASP_FRONTEND_DIR=/app/frontend
 WORKDIR /app
+# Exact versions first (requirements.lock, hashes checked), then the package itself without deps.
+COPY requirements.lock ./
+RUN pip install --require-hashes -r requirements.lock
 COPY pyproject.toml README.md ./
 COPY core ./core
 COPY worker ./worker
 COPY api ./api
-RUN pip install . \
+RUN pip install --no-deps . \
  && useradd --system --uid 1000 --home-dir /app taskgrasp \
  && mkdir -p /data && chown taskgrasp /data
 COPY --from=frontend /src/frontend ./frontend
