@@ -36,6 +36,8 @@ logger = logging.getLogger(__name__)
 
 #: Length of one declared unit, in metres.
 UNITS: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
+#: The declared units in words, for messages.
+UNIT_NAMES: dict[str, str] = {"m": "metres", "cm": "centimetres", "mm": "millimetres", "in": "inches"}
 
 #: Formats accepted, by lower-case extension.
 FORMATS: tuple[str, ...] = ("stl", "obj", "ply", "off", "glb")
@@ -43,6 +45,18 @@ FORMATS: tuple[str, ...] = ("stl", "obj", "ply", "off", "glb")
 #: Largest coordinate magnitude accepted after unit scaling, m. A part bigger than 10 km is a
 #: unit mistake (e.g. micrometres declared as metres) or garbage, not something to grasp.
 MAX_COORD_M = 1e4
+
+#: Plausible size of an object to grasp, m, as the largest extent of its bounding box (min, max).
+#: A parallel-jaw gripper holds parts from a few millimetres (a pin, a screw) to a couple of metres
+#: (a long tube held near one end). Outside this range the declared units are most likely wrong:
+#: a 0.3 m mallet saved in metres and uploaded as "mm" is 0.3 mm across, and grasps on it look
+#: perfect. Only a warning (`units_warning`), never a rejection: odd sizes do exist.
+PLAUSIBLE_SIZE_M = (5e-3, 2.0)
+
+#: A typical graspable size, m (about the geometric mean of `PLAUSIBLE_SIZE_M`): when several
+#: units make an implausible object plausible, the one whose size is nearest to this (by ratio)
+#: is suggested.
+TYPICAL_SIZE_M = 0.1
 
 #: Faces with an area below this (m²) count as degenerate for "all faces degenerate".
 #: 1e-18 m² is a triangle of (1 nm)² : far below anything a gripper can feel.
@@ -243,6 +257,73 @@ def object_info(
         com_source=com_source,
     )
     return info, warnings
+
+
+def suggest_units(size_m: float, units: str) -> str | None:
+    """The unit that would make an object of this size plausible, if the file were in it.
+
+    Parameters
+    ----------
+    size_m : float
+        Largest extent of the object, metres, as loaded with ``units``.
+    units : str
+        The units the file was declared in, one of `UNITS`.
+
+    Returns
+    -------
+    str or None
+        Among the other `UNITS`, the one that brings the size into `PLAUSIBLE_SIZE_M` and nearest
+        (by ratio) to `TYPICAL_SIZE_M`; None when the size is plausible already or no unit helps.
+    """
+    lo, hi = PLAUSIBLE_SIZE_M
+    if lo <= size_m <= hi or size_m <= 0:
+        return None
+    fits = {}
+    for other, length in UNITS.items():
+        size = size_m * length / UNITS[units]
+        if other != units and lo <= size <= hi:
+            fits[other] = abs(np.log(size / TYPICAL_SIZE_M))
+    return min(fits, key=fits.get) if fits else None
+
+
+def units_warning(mesh: trimesh.Trimesh, units: str) -> tuple[str | None, str | None]:
+    """A warning when the object's size is implausible for the units its file was declared in.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Canonical mesh, metres (loaded with ``units``).
+    units : str
+        The declared units of the file, one of `UNITS`.
+
+    Returns
+    -------
+    warning : str or None
+        What is implausible and which unit would fit, e.g. "the object is 0.3 mm across
+        (largest extent) in the units given (mm) ...; read as metres it would be 300 mm across:
+        ..."; None when the largest extent is within `PLAUSIBLE_SIZE_M`.
+    suggested : str or None
+        The unit code of `suggest_units`, or None.
+    """
+    size = float(np.ptp(np.asarray(mesh.vertices), axis=0).max())
+    lo, hi = PLAUSIBLE_SIZE_M
+    if lo <= size <= hi:
+        return None, None
+    suggested = suggest_units(size, units)
+    text = (f"the object is {_length(size)} across (largest extent) in the units given ({units}), "
+            f"implausibly {'small' if size < lo else 'large'} to grasp "
+            f"(plausible: {_length(lo)} to {_length(hi)})")
+    if suggested is None:
+        return text + "; no other unit makes it plausible: check the file's scale", None
+    size_in = size * UNITS[suggested] / UNITS[units]
+    return (text + f"; read as {UNIT_NAMES[suggested]} it would be {_length(size_in)} across: "
+            f"declare units={suggested} if that is what the file holds"), suggested
+
+
+def _length(metres: float) -> str:
+    """A length for people: three significant digits, in mm below 1 m, else in m."""
+    value, unit = (metres, "m") if metres >= 1.0 else (metres * 1000.0, "mm")
+    return f"{np.format_float_positional(value, precision=3, fractional=False, trim='-')} {unit}"
 
 
 def surface_centroid(mesh: trimesh.Trimesh) -> np.ndarray:

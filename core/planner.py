@@ -16,7 +16,7 @@ from core.contacts import StayOutZone
 from core.context import PlanContext
 from core.errors import PlanCancelledError, SpecError
 from core.gripper import CollisionChecker
-from core.mesh import length_scale, load_mesh, object_info
+from core.mesh import length_scale, load_mesh, object_info, units_warning
 from core.robust import (
     COLLISION,
     NO_CONTACT,
@@ -46,6 +46,7 @@ def plan(
     spec: TaskSpec | dict[str, Any] | None = None,
     progress: ProgressFn | None = None,
     should_stop: Callable[[], bool] | None = None,
+    units: str | None = None,
 ) -> PlanResult:
     """Plan parallel-jaw grasps ranked by their robustness at doing the task.
 
@@ -60,6 +61,10 @@ def plan(
     should_stop : callable, optional
         Polled between batches (well under a second apart); when it returns true, planning stops
         with `PlanCancelledError`.
+    units : str, optional
+        Units the mesh file was declared in (one of `core.mesh.UNITS`): a path is loaded with
+        them, a Trimesh is taken as already scaled to metres. When given, an object whose size is
+        implausible for them gets a warning naming the unit that would fit (`units_warning`).
 
     Returns
     -------
@@ -77,7 +82,11 @@ def plan(
 
     clock = time.perf_counter()
     report("loading", 0.0, [])
-    ctx = build_context(mesh if isinstance(mesh, trimesh.Trimesh) else load_mesh(mesh), spec)
+    if not isinstance(mesh, trimesh.Trimesh):
+        mesh = load_mesh(mesh, units=units or "m")
+    ctx = build_context(mesh, spec)
+    if units is not None and (warning := units_warning(ctx.mesh, units)[0]):
+        ctx.warnings.append(warning)
     seconds["loading"] = time.perf_counter() - clock
     check_stop()
 
