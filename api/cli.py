@@ -38,7 +38,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             bar.update(round(100 * fraction) - bar.n)
 
         try:
-            result = plan(mesh, spec, progress=progress)
+            result = plan(mesh, spec, progress=progress, units=args.units)
         except TaskgraspError as err:
             log.error("%s", err)
             return 2

@@ -44,3 +44,20 @@ def test_plan_reports_bad_input_without_a_traceback(tmp_path):
     assert "sampling.num_grasps" in proc.stderr and "Traceback" not in proc.stderr
     proc = run("plan", str(tmp_path / "missing.stl"))
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def test_plan_warns_on_stderr_when_the_size_is_implausible_for_the_units(tmp_path):
+    mesh = tmp_path / "mallet.stl"
+    trimesh.creation.box(extents=(0.3, 0.05, 0.05)).export(mesh)  # a 0.3 m mallet, saved in metres
+    task = tmp_path / "task.json"
+    task.write_text(json.dumps({"sampling": {"num_grasps": 4}, "robustness": {"num_perturbations": 4}}))
+    wrong = run("plan", str(mesh), "--task", str(task), "--units", "mm", "--out", str(tmp_path / "w.json"))
+    assert wrong.returncode == 0, wrong.stderr
+    assert "WARNING" in wrong.stderr and "0.3 mm across" in wrong.stderr and "units=m" in wrong.stderr
+    warnings = PlanResult.model_validate_json((tmp_path / "w.json").read_text()).warnings
+    assert any("0.3 mm across" in w for w in warnings)
+    right = run("plan", str(mesh), "--task", str(task), "--units", "m", "--out", str(tmp_path / "r.json"))
+    assert right.returncode == 0, right.stderr
+    assert "across" not in right.stderr
+    result = PlanResult.model_validate_json((tmp_path / "r.json").read_text())
+    assert not any("across" in w for w in result.warnings)
