@@ -46,9 +46,10 @@ def display_name(filename: str | None, ext: str) -> str:
 
 def mesh_info_body(mesh: Any, mid: str, filename: str, units: str) -> dict[str, Any]:
     """The API's mesh info body of a canonical mesh."""
-    from core.mesh import object_info
+    from core.mesh import object_info, units_warning
 
     info, warnings = object_info(mesh, INFO_DENSITY, None)
+    size_warning, suggested = units_warning(mesh, units)
     return {
         "id": mid,
         "filename": filename,
@@ -59,7 +60,9 @@ def mesh_info_body(mesh: Any, mid: str, filename: str, units: str) -> dict[str, 
         "volume": info.volume,
         "bounds": [list(info.bounds[0]), list(info.bounds[1])],
         "center_of_mass": list(info.center_of_mass),
-        "warnings": list(warnings),
+        "warnings": [*([size_warning] if size_warning else []), *warnings],
+        "units_warning": size_warning,
+        "suggested_units": suggested,
     }
 
 

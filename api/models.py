@@ -27,6 +27,14 @@ class MeshInfo(BaseModel):
     bounds: tuple[Vec3, Vec3] = Field(description="Axis-aligned bounds (min, max), m.")
     center_of_mass: Vec3 = Field(description="Uniform-density centre of mass, m.")
     warnings: list[str] = Field(description="Things worth knowing about the mesh.")
+    units_warning: str | None = Field(None, description="Set when the object's size (largest extent) "
+                                      "is implausible for the declared `units`: the size, the plausible "
+                                      "range and the units that would fit; also listed in `warnings`. "
+                                      "Null when plausible.")
+    suggested_units: Literal["m", "cm", "mm", "in"] | None = Field(
+        None, description="With `units_warning`: the units that make the size plausible (nearest "
+        "to a typical 100 mm), to upload the same file again with; null when none does or the "
+        "size is plausible.")
 
 
 class Geometry(BaseModel):
