@@ -22,6 +22,31 @@ class MeshTooLargeError(MeshError):
     title = "Mesh too large"
 
 
+class SubdivisionLimitError(MeshError):
+    """Subdividing to the requested longest edge would make more faces than the limit.
+
+    Attributes
+    ----------
+    max_edge : float
+        The requested longest edge, metres.
+    limit : int
+        The face limit.
+    fits : float
+        A longest edge (metres, rounded up to two significant digits) whose subdivision fits.
+    fits_faces : int
+        The face count of that subdivision.
+    """
+
+    title = "Subdivision too fine"
+
+    def __init__(self, max_edge: float, limit: int, fits: float, fits_faces: int) -> None:
+        self.max_edge, self.limit, self.fits, self.fits_faces = max_edge, limit, fits, fits_faces
+        super().__init__(
+            f"subdividing to a longest edge of {max_edge * 1000:g} mm would make more than {limit} faces "
+            f"(the face limit); {fits * 1000:g} mm fits ({fits_faces} faces)"
+        )
+
+
 class SpecError(TaskgraspError, ValueError):
     """The task spec is inconsistent with the mesh (e.g. a stay-out face index out of range)."""
 

@@ -14,9 +14,16 @@ import trimesh
 from core import tol
 from core.contacts import StayOutZone
 from core.context import PlanContext
-from core.errors import PlanCancelledError, SpecError
+from core.errors import PlanCancelledError, SpecError, SubdivisionLimitError
 from core.gripper import CollisionChecker
-from core.mesh import length_scale, load_mesh, object_info, units_warning
+from core.mesh import (
+    length_scale,
+    load_mesh,
+    longest_edges,
+    object_info,
+    subdivide_to_max_edge,
+    units_warning,
+)
 from core.robust import (
     COLLISION,
     NO_CONTACT,
@@ -30,6 +37,7 @@ from core.robust import (
 )
 from core.sampling import Candidates, sample_candidates
 from core.schemas import Failures, Grasp, PlanResult, Stats, TaskSpec
+from core.settings import get_settings
 from core.version import __version__
 
 log = logging.getLogger(__name__)
@@ -203,12 +211,72 @@ def _grasp_models(candidates: Candidates, part: slice, tally: np.ndarray, sample
     return out
 
 
+#: What to try when no candidate survives, by the sampler's most common rejection reason.
+_NO_GRASP_ADVICE = {
+    "width": "the object is wider than the gripper's stroke ({stroke_mm:.3g} mm) where it was sampled: "
+             "try a wider gripper (gripper.max_width or another preset)",
+    "stay_out": "most candidates land on or touch the stay-out zone: paint a smaller stay-out zone",
+    "not_antipodal": "the friction cones (μ = {mu:g}) rarely reach an opposite face: check object.friction, "
+                     "or sample more (sampling.max_iterations)",
+    "no_hit": "the rays found no far side: the mesh is open or its faces point inwards; repair it",
+    "collision": "the gripper hits the object on every approach tried: try longer fingers "
+                 "(gripper.finger_length) or more sampling.approach_samples",
+    "no_contact": "the closed pads did not both land within the stroke: try a wider gripper or smaller pads",
+}
+
+#: Stay-out faces covering at least this fraction of the surface area "exclude most of it".
+_MOST_OF_SURFACE = 0.5
+
+
 def _no_candidate_reason(ctx: PlanContext, candidates: Candidates) -> str:
-    """A warning that says why no grasp was found."""
+    """A warning that says why no grasp was found and what to change, from the rejection counts."""
+    coarse = _coarse_stay_out_advice(ctx)
     if not candidates.sampled:
-        return "no grasp: every face with area is in the stay-out zone"
+        return "no grasp: every face with area is in the stay-out zone" + (f"; {coarse}" if coarse else "")
     top = ", ".join(f"{k}: {v}" for k, v in candidates.rejected.most_common(3))
-    return (
-        f"no grasp found in {candidates.sampled} samples (most rejected as {top}); "
-        "try a wider gripper, a smaller stay-out zone, or more sampling.max_iterations"
-    )
+    dominant = candidates.rejected.most_common(1)[0][0] if candidates.rejected else ""
+    area = ctx.mesh.area_faces
+    excluded = float(area[ctx.stay_out.mask].sum() / max(area.sum(), 1e-300))
+    advice = []
+    if coarse and (dominant == "stay_out" or excluded >= _MOST_OF_SURFACE):
+        advice.append(coarse)
+    if dominant in _NO_GRASP_ADVICE and not (coarse and dominant == "stay_out"):
+        gripper = ctx.spec.gripper
+        advice.append(_NO_GRASP_ADVICE[dominant].format(stroke_mm=gripper.max_width * 1000,
+                                                        mu=ctx.spec.object.friction))
+    if not advice:
+        advice.append("sample more (sampling.max_iterations)")
+    return f"no grasp found in {candidates.sampled} samples (most rejected as {top}); " + "; ".join(advice)
+
+
+def _coarse_stay_out_advice(ctx: PlanContext) -> str | None:
+    """Advice to subdivide when stay-out faces are longer than the pad's smaller side, else None.
+
+    A stay-out face is a whole triangle: on a coarse mesh one face can run the length of a part,
+    so painting the small region that must stay free paints far more.
+    """
+    if not ctx.stay_out:
+        return None
+    gripper = ctx.spec.gripper
+    pad = min(gripper.finger_width, gripper.finger_depth)
+    longest = float(longest_edges(ctx.mesh)[ctx.stay_out.faces].max())
+    if longest <= pad:
+        return None
+    mm = _paint_max_edge(ctx.mesh, pad) * 1000
+    return (f"the stay-out faces are up to {longest * 1000:.3g} mm long, longer than the "
+            f"{pad * 1000:.3g} mm pad: subdivide the mesh to paint finer (upload with max_edge_mm={mm:g}, "
+            f"or taskgrasp plan --max-edge-mm {mm:g}) and paint only what must stay free")
+
+
+def _paint_max_edge(mesh: trimesh.Trimesh, pad: float) -> float:
+    """A longest edge to subdivide to for painting, metres: about a quarter of the pad, within the limit.
+
+    Rounded down to 1, 2 or 5 × 10^k; raised to what fits ``TASKGRASP_MAX_FACES`` when needed.
+    """
+    decade = 10.0 ** np.floor(np.log10(pad / 4))
+    value = decade * max(step for step in (1.0, 2.0, 5.0, 10.0) if step * decade <= pad / 4 * (1 + 1e-9))
+    try:
+        subdivide_to_max_edge(mesh, value, max_faces=get_settings().max_faces)
+    except SubdivisionLimitError as err:
+        return err.fits
+    return float(value)
