@@ -17,6 +17,7 @@ const TERMINAL = new Set(["succeeded", "failed", "canceled"]);
 
 const state = {
   mesh: null, // mesh info from the API
+  file: null, // the File the mesh on screen was uploaded from (for a re-upload in other units)
   tool: "orbit",
   presets: {}, // name -> {label, params, source}
   job: null, // {id, status}
@@ -205,12 +206,37 @@ function showMeshInfo(info) {
     dl.append(dt, dd);
   }
   for (const w of info.warnings || []) {
+    if (w === info.units_warning) continue; // shown in its own notice, with the re-upload button
     const dd = document.createElement("dd"); dd.className = "warn"; dd.textContent = `⚠ ${w}`;
     dl.append(dd);
   }
+  showUnitsWarning(info);
 }
 
-async function loadMesh(info) {
+const UNIT_NAMES = { m: "metres", cm: "centimetres", mm: "millimetres", in: "inches" };
+
+/** The notice for a size implausible in the declared units; one click re-uploads in the suggested ones. */
+function showUnitsWarning(info) {
+  const text = info.units_warning || "";
+  const unit = info.suggested_units;
+  $("units-warning").classList.toggle("hidden", !text);
+  $("units-warning").querySelector(".units-warning-text").textContent = text.charAt(0).toUpperCase() + text.slice(1);
+  const button = $("units-reupload");
+  button.classList.toggle("hidden", !(unit && state.file));
+  button.dataset.units = unit || "";
+  button.textContent = unit ? `Re-upload in ${UNIT_NAMES[unit] || unit}` : "";
+  button.title = unit && state.file ? `Upload ${state.file.name} again with units = ${unit}` : "";
+}
+
+$("units-reupload").addEventListener("click", () => {
+  const unit = $("units-reupload").dataset.units;
+  if (!unit || !state.file) return;
+  $("units").value = unit;
+  uploadFile(state.file);
+});
+
+/** Show a stored mesh; `file` is the upload it came from (null for examples and task files). */
+async function loadMesh(info, file = null) {
   const geom = await api.geometry(info.id);
   if (geom.faces.length / 3 !== info.faces) console.warn("face count differs between info and geometry");
   if (state.job) { // results of a job on the previous mesh must not land on this one
@@ -219,6 +245,7 @@ async function loadMesh(info) {
     setStatus("idle");
   }
   state.mesh = info;
+  state.file = file;
   viewer.setGeometry(geom.vertices, geom.faces);
   brush.reset(geom.faces.length / 3);
   wrench.clear();
@@ -240,7 +267,7 @@ async function uploadFile(file) {
   try {
     setBusy(`uploading ${file.name}…`);
     const info = await api.uploadMesh(file, $("units").value);
-    await loadMesh(info);
+    await loadMesh(info, file);
   } catch (err) {
     showError(err, `Could not load ${file.name}:`);
   } finally {
