@@ -57,3 +57,9 @@ class PlanCancelledError(TaskgraspError):
     """``should_stop()`` returned true while planning."""
 
     title = "Planning cancelled"
+
+
+class ExampleDataError(TaskgraspError):
+    """A bundled example's data file is missing or corrupt: the installation is broken (a 500)."""
+
+    title = "Example data unavailable"
