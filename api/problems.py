@@ -13,7 +13,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from core.errors import MeshTooLargeError, TaskgraspError
+from core.errors import ExampleDataError, MeshTooLargeError, TaskgraspError
 from worker.problem import from_exception, problem
 from worker.store import UnknownIdError
 
@@ -107,6 +107,12 @@ async def _domain_error(request: Request, exc: TaskgraspError) -> JSONResponse:
     return problem_response(from_exception(exc, status))
 
 
+async def _example_data(request: Request, exc: ExampleDataError) -> JSONResponse:
+    # the installation is broken, not the request: a 500 that names the file and the fix
+    log.error("%s %s: %s", request.method, request.url.path, exc)
+    return problem_response(from_exception(exc, 500))
+
+
 async def _unknown_id(request: Request, exc: UnknownIdError) -> JSONResponse:
     return problem_response(problem(404, f"no such resource: {request.url.path}", kind="not-found"))
 
@@ -129,6 +135,7 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(StarletteHTTPException, _http_error)
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_exception_handler(TaskgraspError, _domain_error)
+    app.add_exception_handler(ExampleDataError, _example_data)
     app.add_exception_handler(UnknownIdError, _unknown_id)
     app.add_exception_handler(redis.exceptions.ConnectionError, _redis_down)
     app.add_exception_handler(redis.exceptions.TimeoutError, _redis_down)
@@ -150,6 +157,7 @@ _DESCRIPTIONS = {
     415: "Unsupported mesh format (file extension).",
     422: "Validation failed; `errors` lists the field paths.",
     429: "Too many queued jobs; retry after `Retry-After` seconds.",
+    500: "The installation is broken (e.g. a bundled example file is missing); the detail names it.",
     503: "Redis unreachable (or no worker, for /readyz).",
 }
 

@@ -1,14 +1,27 @@
-"""core.examples: the procedural test objects and their suggested tasks."""
+"""core.examples: the bundled example objects, their data files, and the generator that built them."""
 
 from __future__ import annotations
 
+import importlib.util
+import json
+import logging
+import shutil
+import subprocess
+import sys
+from importlib.metadata import version
+from pathlib import Path
+
 import numpy as np
 import pytest
+import trimesh
 
-from core.errors import MeshError
-from core.examples import EXAMPLES, example_task, list_examples, load_example
+import core.examples
+from core.errors import ExampleDataError, MeshError
+from core.examples import DATA_DIR, EXAMPLES, MANIFEST, example_task, list_examples, load_example
 from core.mesh import load_mesh, mesh_id
 from core.schemas import TaskSpec
+
+REPO = Path(__file__).resolve().parent.parent
 
 #: Largest extent of each object, metres: (low, high), around the paper's real objects.
 SIZES = {
@@ -18,13 +31,62 @@ SIZES = {
     "screwdriver": (0.18, 0.22),
     "key": (0.05, 0.07),
 }
+#: Face counts of the first release (README benchmark table); the shipped meshes keep them.
+FACES = {"spray_bottle": 782, "tweezers": 268, "wrench": 576, "screwdriver": 294, "key": 416}
+
+#: manifold3d releases that build the shipped files byte for byte (measured: 3.4.1, 3.5.0, 3.5.5).
+#: 3.0.0, 3.3.2 and 4.0.0 build the same solids with other triangulations (other mesh ids).
+REPRODUCING = ("3.4.", "3.5.")
+#: Mesh ids the builders give with manifold3d 4.0.x (`scripts/build_examples.py --out DIR` with
+#: 4.0.0): same surfaces as the shipped meshes (see the surface test), other faces. Spray bottle
+#: and screwdriver have 2 faces fewer (no centre vertex on the revolved bottom disc).
+MANIFOLD_4_0_IDS = {
+    "spray_bottle": "71dad293ed814fc01811d1d8e81696f73042cb8a036e10dff676fc9f4f347713",
+    "tweezers": "b0dd1b0f50a06b569bf179d7ed360581721614f86e72c7ad5f5a0567733cb73e",
+    "wrench": "a10646bff96d265c93398bd376fe29f5424712b5d9dd99419cd145e241d44579",
+    "screwdriver": "a3677b9d033be063cafb6801db3daaacfcd741e38e5303223a9431193d3abdec",
+    "key": "9c0f3d88ce5888efe561bf35dedd676fef2395c50ddc086c4b6b1ae6ea5163d0",
+}
+#: How far a rebuilt vertex may lie off the shipped surface, m: manifold3d keeps float32 vertices
+#: in millimetres, whose rounding at 250 mm is ≤ 8e-9 m; any real change of shape is ≥ 1e-6 m.
+SURFACE_ATOL_M = 2e-8
 
 
-def test_the_five_paper_objects_are_there() -> None:
+def shipped_manifest() -> dict:
+    return json.loads((DATA_DIR / MANIFEST).read_text())
+
+
+def shipped_entry(name: str) -> dict:
+    return next(e for e in shipped_manifest()["examples"] if e["name"] == name)
+
+
+def kernel() -> str:
+    """The installed manifold3d version (skips the test without it)."""
+    pytest.importorskip("manifold3d")
+    return version("manifold3d")
+
+
+@pytest.fixture(scope="module")
+def rebuilt() -> dict[str, tuple[trimesh.Trimesh, dict]]:
+    """Every example built in memory with the installed manifold3d."""
+    kernel()
+    from core.example_builders import build
+
+    return {name: build(name) for name in EXAMPLES}
+
+
+# --------------------------------------------------------------------------------------------
+# The objects and tasks as served
+# --------------------------------------------------------------------------------------------
+
+
+def test_the_five_paper_objects_are_there_with_the_first_release_face_counts() -> None:
     assert set(EXAMPLES) == set(SIZES)
     listed = list_examples()
     assert [e["name"] for e in listed] == list(EXAMPLES)
-    assert all(e["description"] and e["faces"] == len(load_example(e["name"]).faces) for e in listed)
+    assert all(e["description"] == EXAMPLES[e["name"]].description for e in listed)
+    assert {e["name"]: e["faces"] for e in listed} == FACES
+    assert all(e["faces"] == len(load_example(e["name"]).faces) for e in listed)
 
 
 @pytest.mark.parametrize("name", sorted(SIZES))
@@ -55,17 +117,23 @@ def test_example_fits_an_85_mm_gripper_across_most_of_its_length(name: str) -> N
 
 
 @pytest.mark.parametrize("name", sorted(SIZES))
-def test_example_build_is_deterministic_and_canonical(name: str) -> None:
+def test_example_mesh_id_is_the_manifest_s_and_canonicalising_is_a_no_op(name: str) -> None:
     mesh = load_example(name)
-    again = EXAMPLES[name].build()
-    assert mesh_id(again) == mesh_id(mesh)
-    assert mesh_id(load_mesh(f"example:{name}")) == mesh_id(mesh)  # canonicalising is a no-op
+    assert mesh_id(mesh) == shipped_entry(name)["mesh_id"]
+    assert mesh_id(load_mesh(f"example:{name}")) == mesh_id(mesh)
 
 
 def test_load_example_returns_a_copy() -> None:
     mesh = load_example("key")
     mesh.vertices[0] += 1.0
     assert not np.allclose(load_example("key").vertices[0], mesh.vertices[0])
+
+
+def test_example_task_returns_a_fresh_copy() -> None:
+    task = example_task("key")
+    task["stay_out_faces"].clear()
+    task["wrench"]["torque"][0] = -1.0
+    assert example_task("key")["stay_out_faces"] and example_task("key")["wrench"]["torque"][0] > 0
 
 
 @pytest.mark.parametrize("name", sorted(SIZES))
@@ -106,3 +174,248 @@ def test_unknown_example_lists_the_known_ones() -> None:
         example_task("hammer")
     with pytest.raises(MeshError, match="unknown example"):
         load_mesh("example:hammer")
+
+
+# --------------------------------------------------------------------------------------------
+# The shipped files against the generator
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", sorted(SIZES))
+def test_shipped_files_are_the_exact_serialisation_of_what_is_served(name: str) -> None:
+    # no kernel needed: PLY bytes, task JSON and manifest entry re-rendered from the loaded data
+    from core.example_builders import example_files, manifest_entry
+
+    files = example_files(name, load_example(name), example_task(name))
+    for file_name, data in files.items():
+        assert (DATA_DIR / file_name).read_bytes() == data, file_name
+    assert manifest_entry(name, load_example(name)) == shipped_entry(name)
+
+
+@pytest.mark.parametrize("name", sorted(SIZES))
+def test_shipped_task_is_the_task_builder_applied_to_the_shipped_mesh(name: str) -> None:
+    from core.example_builders import BUILDERS
+
+    make_task = BUILDERS[name][1]
+    assert make_task(load_example(name)) == example_task(name)
+
+
+def test_generator_rebuilds_every_shipped_file_bit_for_bit() -> None:
+    installed, built_by = kernel(), shipped_manifest()["manifold3d"]
+    if not installed.startswith(REPRODUCING):
+        pytest.skip(f"manifold3d {installed} triangulates differently from {built_by}, which built the "
+                    f"shipped files (only {'x, '.join(REPRODUCING)}x reproduce them); the surface and "
+                    "recorded-mesh-id tests cover this kernel")
+    from core.example_builders import render_files
+
+    files = render_files()
+    assert sorted(files) == sorted(p.name for p in DATA_DIR.iterdir())
+    for file_name, data in files.items():
+        if file_name == MANIFEST:  # equal but for the kernel's patch version
+            built, shipped = json.loads(data), shipped_manifest()
+            assert built.pop("manifold3d") == installed and shipped.pop("manifold3d") == built_by
+            assert built == shipped
+        else:
+            assert (DATA_DIR / file_name).read_bytes() == data, file_name
+
+
+@pytest.mark.parametrize("name", sorted(SIZES))
+def test_installed_manifold3d_builds_the_recorded_mesh(name: str, rebuilt) -> None:
+    installed = kernel()
+    if installed.startswith(REPRODUCING):
+        expected = shipped_entry(name)["mesh_id"]
+    elif installed.startswith("4.0."):
+        expected = MANIFOLD_4_0_IDS[name]
+    else:
+        pytest.skip(f"no recorded build for manifold3d {installed} (recorded: 3.4.x/3.5.x, 4.0.x)")
+    mesh, task = rebuilt[name]
+    assert mesh_id(mesh) == expected
+    assert max(task["stay_out_faces"]) < len(mesh.faces)
+
+
+@pytest.mark.parametrize("name", sorted(SIZES))
+def test_installed_manifold3d_builds_the_same_surface_as_the_shipped_mesh(name: str, rebuilt) -> None:
+    # the triangulation may differ (3.3.2 adds 6 vertices to the spray bottle), the shape may not
+    shipped, (mesh, _) = load_example(name), rebuilt[name]
+    assert mesh.is_watertight and mesh.is_winding_consistent
+    assert mesh.volume == pytest.approx(shipped.volume, rel=1e-7)
+    assert mesh.area == pytest.approx(shipped.area, rel=1e-7)
+    np.testing.assert_allclose(mesh.bounds, shipped.bounds, rtol=0, atol=SURFACE_ATOL_M)
+    for a, b in ((mesh, shipped), (shipped, mesh)):  # every vertex of one lies on the other's surface
+        _, distance, _ = trimesh.proximity.closest_point(b, a.vertices)
+        assert distance.max() <= SURFACE_ATOL_M
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("build_examples", REPO / "scripts" / "build_examples.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_generator_script_never_replaces_shipped_meshes_with_another_kernel_s(tmp_path: Path) -> None:
+    installed = kernel()
+    out = tmp_path / "examples"
+    shutil.copytree(DATA_DIR, out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    script = _script()
+    reproduces = installed.startswith(REPRODUCING)
+    assert script.main(["--out", str(out), "--check"]) == (0 if reproduces else 1)
+    assert script.main(["--out", str(out)]) == (0 if reproduces else 2)
+    after = {p.name: p.read_bytes() for p in out.iterdir()}
+    meshes = [n for n in before if n.endswith(".ply")]
+    assert {n: after[n] for n in meshes} == {n: before[n] for n in meshes}
+    assert script.main(["--out", str(tmp_path / "fresh")]) == 0  # an empty directory is filled
+    assert sorted(p.name for p in (tmp_path / "fresh").iterdir()) == sorted(before)
+
+
+# --------------------------------------------------------------------------------------------
+# The service path needs no geometry kernel
+# --------------------------------------------------------------------------------------------
+
+_WITHOUT_MANIFOLD = r"""
+import json, sys
+sys.modules["manifold3d"] = None  # from here on, `import manifold3d` raises ImportError
+try:
+    import manifold3d  # noqa: F401
+    sys.exit("the shim did not block manifold3d")
+except ImportError:
+    pass
+
+from fastapi.testclient import TestClient
+
+from api.main import create_app
+from core import plan
+from core.errors import TaskgraspError
+from core.examples import EXAMPLES, example_task, list_examples, load_example
+from core.settings import Settings
+
+out = {"faces": {n: len(load_example(n).faces) for n in EXAMPLES},
+       "tasks": {n: len(example_task(n)["stay_out_faces"]) for n in EXAMPLES},
+       "listed": len(list_examples())}
+spec = {**example_task("tweezers"), "sampling": {"num_grasps": 3, "seed": 0},
+        "robustness": {"num_perturbations": 3}}
+out["planned_faces"] = plan("example:tweezers", spec).object.faces
+with TestClient(create_app(Settings(store_dir=sys.argv[1], redis_url=None))) as client:
+    out["http"] = [client.get("/v1/examples").status_code, client.post("/v1/examples/key/mesh").status_code,
+                   client.get("/v1/examples/key/task").status_code]
+    out["http_faces"] = [e["faces"] for e in client.get("/v1/examples").json()]
+try:
+    from core.example_builders import build
+    build("key")
+except TaskgraspError as err:
+    out["builder"] = str(err)
+out["manifold3d"] = repr(sys.modules.get("manifold3d"))
+print(json.dumps(out))
+"""
+
+
+def test_examples_planner_and_api_work_without_manifold3d(tmp_path: Path) -> None:
+    run = subprocess.run([sys.executable, "-c", _WITHOUT_MANIFOLD, str(tmp_path / "store")],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    assert out["faces"] == FACES and out["listed"] == 5 and min(out["tasks"].values()) > 0
+    assert out["planned_faces"] == FACES["tweezers"]
+    assert out["http"] == [200, 201, 200]
+    assert out["http_faces"] == list(FACES.values())
+    assert "needs manifold3d: pip install 'taskgrasp[examples]'" in out["builder"]
+    assert out["manifold3d"] == "None"  # nothing imported it behind the shim's back
+
+
+# --------------------------------------------------------------------------------------------
+# A missing or corrupt data file: a clear error naming it (core, CLI, API)
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def broken_data(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A copy of the data with key.ply missing, spray_bottle.ply garbage, tweezers' task cut short
+    and one wrench vertex moved (a valid PLY that no longer matches the manifest's mesh id)."""
+    data = tmp_path / "examples"
+    shutil.copytree(DATA_DIR, data)
+    (data / "key.ply").unlink()
+    (data / "spray_bottle.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 3\n")
+    task = (data / "tweezers.task.json").read_bytes()
+    (data / "tweezers.task.json").write_bytes(task[: len(task) // 2])
+    wrench = bytearray((data / "wrench.ply").read_bytes())
+    body = wrench.index(b"end_header\n") + len(b"end_header\n")
+    wrench[body] ^= 0x01  # last bit of vertex 0's x: moved by ~1e-17 m, the mesh id changes
+    (data / "wrench.ply").write_bytes(bytes(wrench))
+    monkeypatch.setattr(core.examples, "DATA_DIR", data)
+    return data
+
+
+BROKEN = {
+    "key": "key.ply is missing: reinstall taskgrasp",
+    "spray_bottle": "spray_bottle.ply is corrupt (",
+    "tweezers": "tweezers.task.json is corrupt (",
+    "wrench": "wrench.ply does not match manifest.json (mesh id ",
+}
+
+
+@pytest.mark.parametrize("name", sorted(BROKEN))
+def test_a_broken_example_file_raises_an_error_naming_it(broken_data: Path, name: str) -> None:
+    with pytest.raises(ExampleDataError) as err:
+        load_example(name)
+    assert str(err.value).startswith(f"example data file {broken_data}/")
+    assert BROKEN[name] in str(err.value) and str(err.value).endswith(": reinstall taskgrasp")
+    assert TaskSpec(**example_task("screwdriver")).stay_out_faces  # the intact example still loads
+
+
+def test_a_missing_file_inside_the_package_is_named_by_its_package_path(monkeypatch) -> None:
+    monkeypatch.setattr(core.examples, "DATA_DIR", DATA_DIR / "gone")
+    with pytest.raises(ExampleDataError, match=r"^example data file core/data/examples/gone/manifest\.json "
+                                               r"is missing: reinstall taskgrasp$"):
+        example_task("key")
+
+
+def test_cli_plan_of_a_broken_example_exits_2_naming_the_file(broken_data, caplog) -> None:
+    from api.cli import main
+
+    with caplog.at_level(logging.ERROR):
+        assert main(["plan", "example:key"]) == 2
+    assert "key.ply is missing: reinstall taskgrasp" in caplog.text
+
+
+@pytest.fixture
+def client(tmp_path: Path):
+    from fastapi.testclient import TestClient
+
+    from api.main import create_app
+    from core.settings import Settings
+
+    with TestClient(create_app(Settings(store_dir=tmp_path / "store", redis_url=None))) as client:
+        yield client
+
+
+def assert_problem(response, status: int, *fragments: str) -> dict:
+    assert response.status_code == status, response.text
+    assert response.headers["content-type"].startswith("application/problem+json")
+    body = response.json()
+    assert body["status"] == status and all(f in body["detail"] for f in fragments), body
+    return body
+
+
+@pytest.mark.parametrize("name", sorted(BROKEN))
+def test_api_answers_500_naming_a_broken_example_file(broken_data, client, name: str) -> None:
+    for response in (client.post(f"/v1/examples/{name}/mesh"), client.get(f"/v1/examples/{name}/task")):
+        body = assert_problem(response, 500, f"example data file {broken_data}/", BROKEN[name])
+        assert body["type"] == "urn:taskgrasp:problem:example-data"
+        assert body["title"] == "Example data unavailable"
+    # the listing needs every example: it names the first broken one
+    assert_problem(client.get("/v1/examples"), 500, BROKEN["spray_bottle"])
+    # an intact example is still served
+    assert client.post("/v1/examples/screwdriver/mesh").status_code == 201
+    assert client.get("/v1/examples/screwdriver/task").json() == example_task("screwdriver")
+
+
+def test_api_answers_404_for_an_unknown_example_even_with_broken_data(broken_data, client) -> None:
+    for response in (client.post("/v1/examples/hammer/mesh"), client.get("/v1/examples/hammer/task")):
+        assert_problem(response, 404, "no example 'hammer'", "screwdriver")
+
+
+def test_api_answers_500_naming_a_missing_manifest(tmp_path, monkeypatch, client) -> None:
+    monkeypatch.setattr(core.examples, "DATA_DIR", tmp_path / "empty")
+    assert_problem(client.get("/v1/examples/key/task"), 500, "empty/manifest.json is missing: reinstall")
+    assert_problem(client.get("/v1/examples"), 500, "manifest.json is missing")

@@ -12,9 +12,12 @@ from api.problems import ApiError, responses
 router = APIRouter(prefix="/v1/examples", tags=["examples"])
 
 
-@router.get("", summary="List examples", response_model=list[Example], responses=responses(401))
+@router.get("", summary="List examples", response_model=list[Example], responses=responses(401, 500))
 def list_examples() -> list[dict]:
-    """The bundled example objects: name, description, face count."""
+    """The bundled example objects: name, description, face count.
+
+    500 (problem naming the file) when a bundled example file is missing or corrupt.
+    """
     from core.examples import list_examples
 
     return [{"name": e["name"], "description": e.get("description", ""), "faces": e.get("faces", 0)}
@@ -26,7 +29,7 @@ def list_examples() -> list[dict]:
     summary="Store an example mesh",
     status_code=201,
     response_model=MeshInfo,
-    responses={200: {"model": MeshInfo, "description": "Already stored."}, **responses(401, 404)},
+    responses={200: {"model": MeshInfo, "description": "Already stored."}, **responses(401, 404, 500)},
 )
 def store_example(name: str, response: Response, store: StoreDep) -> dict:
     """Store an example's mesh as if it had been uploaded (201 new, 200 known); body = mesh info."""
@@ -36,13 +39,13 @@ def store_example(name: str, response: Response, store: StoreDep) -> dict:
     return info
 
 
-@router.get("/{name}/task", summary="Suggested task", responses=responses(401, 404))
+@router.get("/{name}/task", summary="Suggested task", responses=responses(401, 404, 500))
 def example_task(name: str) -> dict:
     """A suggested TaskSpec for the example (without `mesh_id`: add the stored mesh's id)."""
-    from core.examples import example_task, list_examples
+    from core.examples import EXAMPLES, example_task
 
-    if name not in {e["name"] for e in list_examples()}:
-        raise ApiError(404, f"no example {name!r}", kind="not-found")
+    if name not in EXAMPLES:
+        raise ApiError(404, f"no example {name!r}; known examples: {', '.join(EXAMPLES)}", kind="not-found")
     task = dict(example_task(name))
     task.pop("mesh_id", None)
     return task
