@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 from pathlib import Path
 
@@ -23,6 +24,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     try:
         spec = TaskSpec.model_validate(json.loads(Path(args.task).read_text()) if args.task else {})
         mesh = load_mesh(args.mesh, units=args.units)
+        if args.max_edge_mm is not None:
+            mesh = _subdivide(mesh, args.max_edge_mm)
     except ValidationError as err:
         log.error("invalid task spec %s:\n%s", args.task, err)
         return 2
@@ -53,6 +56,33 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _subdivide(mesh, max_edge_mm: float):  # trimesh.Trimesh -> trimesh.Trimesh
+    """``mesh`` subdivided so no edge is longer than ``max_edge_mm`` (as the upload option does)."""
+    from core.errors import MeshError, SubdivisionLimitError
+    from core.mesh import mesh_id, subdivide_to_max_edge
+
+    try:
+        fine = subdivide_to_max_edge(mesh, max_edge_mm / 1000)
+    except SubdivisionLimitError as err:
+        raise MeshError(f"--max-edge-mm {max_edge_mm:g} would subdivide the mesh's {len(mesh.faces)} faces "
+                        f"into more than {err.limit} (TASKGRASP_MAX_FACES); --max-edge-mm "
+                        f"{err.fits * 1000:.2g} fits ({err.fits_faces} faces)") from None
+    log.info("subdivided %d faces into %d (--max-edge-mm %g, mesh id %s): stay_out_faces index these",
+             len(mesh.faces), len(fine.faces), max_edge_mm, mesh_id(fine))
+    return fine
+
+
+def _positive_mm(text: str) -> float:
+    """argparse type: a positive, finite length in mm."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive length in mm, not {text!r}")
+    return value
+
+
 def _cmd_serve(args: argparse.Namespace) -> int:
     from api.serve import serve
 
@@ -76,6 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", help="TaskSpec JSON file (default: all defaults)")
     p.add_argument("--out", help="write the PlanResult JSON here (default: stdout)")
     p.add_argument("--units", default="m", choices=["m", "cm", "mm", "in"], help="mesh file units")
+    p.add_argument("--max-edge-mm", type=_positive_mm, metavar="MM",
+                   help="subdivide faces until no edge is longer (paint finer; same mesh as the upload "
+                        "option max_edge_mm, so the task's stay_out_faces index the subdivided mesh)")
     p.set_defaults(func=_cmd_plan)
 
     s = sub.add_parser("serve", help="API + web UI + workers (+ its own Redis without REDIS_URL)")

@@ -8,7 +8,7 @@ import re
 from pathlib import PurePath
 from typing import Any
 
-from api.problems import ApiError
+from api.problems import ApiError, field_error
 from core.errors import MeshError
 from core.settings import Settings
 from worker.store import Store
@@ -67,13 +67,13 @@ def mesh_info_body(mesh: Any, mid: str, filename: str, units: str) -> dict[str, 
 
 
 def _store_mesh(store: Store, mesh: Any, filename: str, units: str, original: bytes,
-                original_name: str) -> tuple[dict[str, Any], bool]:
+                original_name: str, extra: dict[str, Any] | None = None) -> tuple[dict[str, Any], bool]:
     from core.mesh import mesh_id
 
     mid = mesh_id(mesh)
     if store.has_mesh(mid):
         return store.mesh_info(mid), False
-    info = mesh_info_body(mesh, mid, filename, units)
+    info = {**mesh_info_body(mesh, mid, filename, units), **(extra or {})}
     created = store.put_mesh(mid, mesh.vertices, mesh.faces, info, original, original_name)
     if created:
         log.info("stored mesh %s (%d faces) from %r", mid, info["faces"], filename)
@@ -81,8 +81,8 @@ def _store_mesh(store: Store, mesh: Any, filename: str, units: str, original: by
 
 
 def ingest_upload(store: Store, settings: Settings, data: bytes, filename: str | None,
-                  units: str) -> tuple[dict[str, Any], bool]:
-    """Validate and store an uploaded mesh file.
+                  units: str, max_edge_mm: float | None = None) -> tuple[dict[str, Any], bool]:
+    """Validate and store an uploaded mesh file, subdivided to ``max_edge_mm`` when given.
 
     Returns
     -------
@@ -104,15 +104,64 @@ def ingest_upload(store: Store, settings: Settings, data: bytes, filename: str |
     except Exception as err:  # a parser choking on garbage is the user's file, not our bug
         log.info("unreadable %s upload %r: %s: %s", ext, filename, type(err).__name__, err)
         raise MeshError(f"could not read the file as {ext.upper()}: {err}") from err
-    return _store_mesh(store, mesh, display_name(filename, ext), units, data, f"original.{ext}")
+    mesh, extra = subdivided(mesh, max_edge_mm, settings)
+    return _store_mesh(store, mesh, display_name(filename, ext), units, data, f"original.{ext}", extra)
+
+
+def subdivide_stored(store: Store, settings: Settings, mesh_id: str,
+                     max_edge_mm: float) -> tuple[dict[str, Any], bool]:
+    """Store a stored mesh subdivided to ``max_edge_mm`` as a new mesh (404 for an unknown id).
+
+    Returns
+    -------
+    (dict, bool)
+        The new mesh's info body (the stored mesh's own when no edge was longer), and whether
+        it was new.
+    """
+    parent = store.mesh_info(mesh_id)
+    mesh, extra = subdivided(store.load_mesh(mesh_id), max_edge_mm, settings)
+    if not extra:
+        return parent, False
+    original = json.dumps({"subdivided": mesh_id, "max_edge_mm": max_edge_mm}).encode()
+    return _store_mesh(store, mesh, parent["filename"], parent["units"], original, "original.json", extra)
+
+
+def subdivided(mesh: Any, max_edge_mm: float | None, settings: Settings) -> tuple[Any, dict[str, Any]]:
+    """The mesh subdivided so no edge exceeds ``max_edge_mm`` (mm), and its extra info fields.
+
+    The extra fields (``subdivided_from``: face count before, ``max_edge``: metres) are empty
+    when ``max_edge_mm`` is None or no edge was longer. Over `TASKGRASP_MAX_FACES`: a 422 problem
+    on ``max_edge_mm`` naming a value that fits (also as ``suggested_max_edge_mm``).
+    """
+    from core.errors import SubdivisionLimitError
+    from core.mesh import subdivide_to_max_edge
+
+    if max_edge_mm is None:
+        return mesh, {}
+    try:
+        fine = subdivide_to_max_edge(mesh, max_edge_mm / 1000, max_faces=settings.max_faces)
+    except SubdivisionLimitError as err:
+        fits = float(f"{err.fits * 1000:.2g}")
+        detail = (f"max_edge_mm={max_edge_mm:g} would subdivide the mesh's {len(mesh.faces)} faces into "
+                  f"more than {err.limit} (TASKGRASP_MAX_FACES); max_edge_mm={fits:g} fits "
+                  f"({err.fits_faces} faces)")
+        raise ApiError(422, detail, title="Validation failed", kind="validation", suggested_max_edge_mm=fits,
+                       errors=[field_error(["body", "max_edge_mm"], detail)]) from err
+    if fine is mesh:
+        return mesh, {}
+    log.info("subdivided %d faces into %d (max edge %g mm)", len(mesh.faces), len(fine.faces), max_edge_mm)
+    return fine, {"subdivided_from": len(mesh.faces), "max_edge": max_edge_mm / 1000}
 
 
 def ingest_example(store: Store, name: str) -> tuple[dict[str, Any], bool]:
-    """Store a bundled example mesh like an upload; 404 problem for an unknown name."""
-    from core.examples import list_examples, load_example
+    """Store a bundled example mesh like an upload; 404 problem for an unknown name.
 
-    if name not in {e["name"] for e in list_examples()}:
-        raise ApiError(404, f"no example {name!r}", kind="not-found")
+    A missing or corrupt example file raises `core.errors.ExampleDataError` (a 500 naming it).
+    """
+    from core.examples import EXAMPLES, load_example
+
+    if name not in EXAMPLES:
+        raise ApiError(404, f"no example {name!r}; known examples: {', '.join(EXAMPLES)}", kind="not-found")
     mesh = load_example(name)
     original = json.dumps({"example": name}).encode()
     return _store_mesh(store, mesh, f"example:{name}", "m", original, "original.json")

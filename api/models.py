@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from api.problems import Problem
 
@@ -35,6 +35,23 @@ class MeshInfo(BaseModel):
         None, description="With `units_warning`: the units that make the size plausible (nearest "
         "to a typical 100 mm), to upload the same file again with; null when none does or the "
         "size is plausible.")
+    subdivided_from: int | None = Field(None, description="Set when this mesh was made by subdividing "
+                                        "another (upload option `max_edge_mm`, or `POST "
+                                        "/v1/meshes/{id}/subdivide`): that mesh's face count. Null "
+                                        "for a mesh as uploaded.")
+    max_edge: float | None = Field(None, description="With `subdivided_from`: the longest edge "
+                                   "allowed by the subdivision, m (no edge of this mesh is longer).")
+
+
+class SubdivideRequest(BaseModel):
+    """Subdivide a stored mesh into a new one whose edges are no longer than ``max_edge_mm``."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    max_edge_mm: float = Field(gt=0, description="Longest edge allowed, mm. Faces with a longer edge "
+                               "are split (edges halved at shared midpoints) until none is longer; "
+                               "the surface is unchanged. Must keep the face count within "
+                               "`TASKGRASP_MAX_FACES` (422 naming a value that fits).", examples=[5.0])
 
 
 class Geometry(BaseModel):

@@ -1,6 +1,7 @@
 """`taskgrasp plan`: a real subprocess, as a user would run it."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -61,3 +62,31 @@ def test_plan_warns_on_stderr_when_the_size_is_implausible_for_the_units(tmp_pat
     assert "across" not in right.stderr
     result = PlanResult.model_validate_json((tmp_path / "r.json").read_text())
     assert not any("across" in w for w in result.warnings)
+
+
+def test_plan_with_max_edge_subdivides_the_mesh_as_the_upload_option_does(tmp_path):
+    from test_subdivide import coarse_tweezers
+
+    from core.mesh import load_mesh, mesh_id, subdivide_to_max_edge
+
+    mesh = tmp_path / "tweezers.stl"
+    coarse_tweezers().export(mesh)
+    fine = subdivide_to_max_edge(load_mesh(str(mesh)), 0.005)
+    tips = [int(f) for f in (fine.triangles_center[:, 0] > 0.1).nonzero()[0]]
+    task = tmp_path / "task.json"
+    task.write_text(json.dumps({"stay_out_faces": tips, "sampling": {"num_grasps": 8},
+                                "robustness": {"num_perturbations": 8}}))
+    proc = run("plan", str(mesh), "--task", str(task), "--max-edge-mm", "5")
+    assert proc.returncode == 0, proc.stderr
+    assert f"subdivided 44 faces into {len(fine.faces)}" in proc.stderr and mesh_id(fine) in proc.stderr
+    result = PlanResult.model_validate_json(proc.stdout)
+    assert result.object.faces == len(fine.faces) and len(result.grasps) == 8
+    assert not set(tips) & {f for g in result.grasps for f in g.contact_faces}
+    for bad in ("0", "-2", "nan", "inf"):
+        proc = run("plan", str(mesh), "--max-edge-mm", bad)
+        assert proc.returncode == 2 and "positive length in mm" in proc.stderr, proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "api.cli", "plan", str(mesh), "--max-edge-mm", "0.01"],
+                          capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "TASKGRASP_MAX_FACES": "20000"})
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "more than 20000 (TASKGRASP_MAX_FACES); --max-edge-mm 2.7 fits" in proc.stderr, proc.stderr

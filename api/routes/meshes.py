@@ -1,4 +1,4 @@
-"""``/v1/meshes``: upload, info, canonical geometry."""
+"""``/v1/meshes``: upload, info, subdivision, canonical geometry."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from fastapi import APIRouter, File, Form, Response, UploadFile
 from fastapi.responses import FileResponse
 
 from api.deps import SettingsDep, StoreDep
-from api.meshes import ingest_upload
-from api.models import Geometry, MeshInfo
+from api.meshes import ingest_upload, subdivide_stored
+from api.models import Geometry, MeshInfo, SubdivideRequest
 from api.problems import responses
 
 router = APIRouter(prefix="/v1/meshes", tags=["meshes"])
@@ -29,6 +29,13 @@ def upload_mesh(
     settings: SettingsDep,
     file: Annotated[UploadFile, File(description="STL, OBJ, PLY, OFF or GLB file.")],
     units: Annotated[Literal["m", "cm", "mm", "in"], Form(description="Units of the file.")] = "m",
+    max_edge_mm: Annotated[float | None, Form(
+        gt=0, allow_inf_nan=False,
+        description="Painting resolution, mm: subdivide every face with a longer edge until no edge "
+                    "is longer (a coarse mesh's long triangles cannot be painted finely). The result is "
+                    "a new mesh with its own id; its info has `subdivided_from` and `max_edge`. 422 when "
+                    "the face count would exceed `TASKGRASP_MAX_FACES` (the detail names a value that "
+                    "fits).")] = None,
 ) -> dict:
     """Validate a mesh file, convert it to metres and store it content-addressed.
 
@@ -36,9 +43,12 @@ def upload_mesh(
     same id (201 the first time, 200 after). The original file is kept beside the canonical
     form. Limits: `TASKGRASP_MAX_UPLOAD_BYTES` (413), `TASKGRASP_MAX_FACES` (413); unknown
     extensions answer 415, unreadable or unusable content (garbage, NaN, degenerate) 422.
+    With `max_edge_mm` the mesh is subdivided first (deterministic: the same file and value
+    give the same id); the limits apply to the file as uploaded, and `TASKGRASP_MAX_FACES` to the
+    subdivided mesh too (422, naming a `max_edge_mm` that fits).
     """
     data = file.file.read(settings.max_upload_bytes + 1)
-    info, created = ingest_upload(store, settings, data, file.filename, units)
+    info, created = ingest_upload(store, settings, data, file.filename, units, max_edge_mm)
     response.status_code = 201 if created else 200
     response.headers["Location"] = f"/v1/meshes/{info['id']}"
     return info
@@ -48,6 +58,30 @@ def upload_mesh(
 def get_mesh(mesh_id: str, store: StoreDep) -> dict:
     """Facts about a stored mesh: face and vertex counts, bounds, volume, centre of mass."""
     return store.mesh_info(mesh_id)
+
+
+@router.post(
+    "/{mesh_id}/subdivide",
+    summary="Subdivide a stored mesh",
+    status_code=201,
+    response_model=MeshInfo,
+    responses={200: {"model": MeshInfo, "description": "That subdivision was already stored, or no edge "
+                     "was longer (the mesh itself)."},
+               **responses(400, 401, 404, 422)},
+)
+def subdivide_mesh(mesh_id: str, body: SubdivideRequest, response: Response, store: StoreDep,
+                   settings: SettingsDep) -> dict:
+    """A finer copy of a stored mesh to paint on: no edge longer than `max_edge_mm`.
+
+    The same as uploading the mesh's file again with `max_edge_mm` (same id), without the
+    upload. The surface is unchanged; the new mesh's faces index a new face order, so stay-out
+    faces painted on the old mesh must be painted (or carried over) again. 422 when the face
+    count would exceed `TASKGRASP_MAX_FACES`, naming a value that fits (`suggested_max_edge_mm`).
+    """
+    info, created = subdivide_stored(store, settings, mesh_id, body.max_edge_mm)
+    response.status_code = 201 if created else 200
+    response.headers["Location"] = f"/v1/meshes/{info['id']}"
+    return info
 
 
 @router.get(
