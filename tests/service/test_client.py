@@ -1,0 +1,331 @@
+"""The Python client (`api.client`) against the real service: redis-server, worker processes, uvicorn.
+
+Sync and async clients go through upload → submit → events → result, cancel, problems raised as
+`ProblemError`, the API key, and the event stream resumed after the connection is cut by a TCP
+proxy between the client and uvicorn (the proxy also records the ``Last-Event-ID`` it was sent).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import socket
+import sys
+import threading
+from collections.abc import Iterator
+
+import pytest
+from conftest import REPO, Service, child_env, free_port, start_process, start_workers, wait_ready
+from svc_helpers import LONG, SMALL, box_stl, iter_events
+
+from api.client import (
+    AsyncClient,
+    Client,
+    ErrorEvent,
+    JobFailedError,
+    ProblemError,
+    ProgressEvent,
+    ResultEvent,
+    StatusEvent,
+)
+from api.models import JobStatus, MeshInfo
+from core.schemas import PlanResult, TaskSpec
+
+pytestmark = pytest.mark.service
+
+KEY = "client-k3y"
+
+
+def small_spec(mesh_id: str, seed: int) -> dict:
+    """A quick task on ``mesh_id``; ``seed`` makes its job id unique to the test."""
+    return {"mesh_id": mesh_id, "wrench": {"force": [0, 0, -2.0], "point": [0, 0, 0.05]},
+            "sampling": {**SMALL["sampling"], "seed": seed}, "robustness": SMALL["robustness"]}
+
+
+def long_spec(mesh_id: str, seed: int) -> dict:
+    """A task of minutes (for cancel)."""
+    return {"mesh_id": mesh_id, "sampling": {**LONG["sampling"], "seed": seed},
+            "robustness": LONG["robustness"]}
+
+
+def summary(events) -> list[tuple[str, str | None]]:
+    return [(e.event, e.event_id) for e in events]
+
+
+@pytest.fixture
+def tg(service) -> Iterator[Client]:
+    with Client(service.base_url) as c:
+        yield c
+
+
+# ---------------------------------------------------------------------------------------------
+# the whole round, sync and async
+# ---------------------------------------------------------------------------------------------
+
+
+def test_sync_client_uploads_submits_streams_typed_events_and_fetches_the_result(tg, service, tmp_path):
+    stl = box_stl((0.03, 0.05, 0.08))
+    mesh = tg.upload_mesh(stl, filename="part.stl")
+    assert isinstance(mesh, MeshInfo) and mesh.faces == 12
+    path = tmp_path / "same.stl"
+    path.write_bytes(stl)
+    assert tg.upload_mesh(path).id == mesh.id  # by path: same content, same id
+    assert tg.mesh_info(mesh.id) == mesh
+
+    job = tg.submit(small_spec(mesh.id, seed=101))
+    assert isinstance(job, JobStatus) and job.mesh_id == mesh.id
+    events = list(tg.events(job.id))
+    assert isinstance(events[0], StatusEvent) and events[0].status == "queued"
+    assert isinstance(events[-1], ResultEvent)
+    assert [e.status for e in events if isinstance(e, StatusEvent)][-1] == "succeeded"
+    progress = [e for e in events if isinstance(e, ProgressEvent)]
+    assert progress and all(len(e.grasps_so_far) == e.grasps_total for e in progress)
+
+    result = tg.result(job.id)
+    assert isinstance(result, PlanResult) and result.grasps
+    assert events[-1].result == result
+    assert progress[-1].grasps_so_far == result.grasps  # the rebuilt list, in final order
+    assert tg.status(job.id).status == "succeeded"
+    # the client's events are the wire's events: same names and ids as a plain SSE read
+    with service.client() as raw:
+        assert summary(events) == [(e.event, e.id) for e in iter_events(raw, job.id)]
+
+
+def test_async_client_plans_an_example_task_with_the_same_methods(service):
+    async def run() -> tuple[PlanResult, list, JobStatus, PlanResult]:
+        async with AsyncClient(service.base_url) as tg:
+            mesh = await tg.example_mesh("screwdriver")
+            spec = await tg.example_task("screwdriver")
+            assert isinstance(spec, TaskSpec) and spec.mesh_id is None
+            spec.mesh_id = mesh.id
+            spec.sampling.num_grasps = 10
+            spec.sampling.seed = 102
+            spec.robustness.num_perturbations = 10
+            seen: list = []
+            result = await tg.plan(spec, timeout=120, on_event=seen.append)
+            job = await tg.submit(spec)  # the same task: the same, finished job
+            return result, seen, job, await tg.result(job.id)
+
+    result, seen, job, again = asyncio.run(run())
+    assert job.status == "succeeded" and again == result
+    assert result.spec.mesh_id == job.mesh_id and result.spec.sampling.seed == 102
+    assert isinstance(seen[0], StatusEvent) and isinstance(seen[-1], ResultEvent)
+    assert any(isinstance(e, ProgressEvent) for e in seen)
+
+
+# ---------------------------------------------------------------------------------------------
+# problems
+# ---------------------------------------------------------------------------------------------
+
+
+def test_a_404_and_a_422_problem_are_raised_as_problem_error(tg):
+    with pytest.raises(ProblemError) as missing:
+        tg.status("0" * 64)
+    assert missing.value.status == 404 and missing.value.title and "0" * 64 in missing.value.detail
+    assert missing.value.problem["type"] == missing.value.type
+
+    mesh = tg.upload_mesh(box_stl(), filename="box.stl")
+    with pytest.raises(ProblemError) as invalid:
+        tg.submit({"mesh_id": mesh.id, "sampling": {"num_grasps": 0}, "object": {"friction": -1}})
+    err = invalid.value
+    assert err.status == 422 and err.title == "Validation failed"
+    assert {e["field"] for e in err.errors} == {"sampling.num_grasps", "object.friction"}
+    assert "sampling.num_grasps" in str(err)
+
+    async def unknown_mesh() -> ProblemError:
+        async with AsyncClient(tg.base_url) as atg:
+            with pytest.raises(ProblemError) as caught:
+                await atg.submit({"mesh_id": "f" * 64})
+            return caught.value
+
+    err = asyncio.run(unknown_mesh())
+    assert err.status == 422 and [e["field"] for e in err.errors] == ["mesh_id"]
+
+
+def test_an_upload_without_a_file_name_is_refused_before_sending(tg):
+    with pytest.raises(ValueError, match="filename"):
+        tg.upload_mesh(box_stl())
+
+
+def test_a_failed_job_raises_job_failed_error_with_its_problem(tg, service):
+    mesh = tg.upload_mesh(box_stl((0.031, 0.05, 0.07)), filename="doomed.stl")
+    (service.store_dir / "meshes" / mesh.id / "canonical.npz").unlink()  # the worker cannot load it
+    with pytest.raises(JobFailedError) as failed:
+        tg.plan(small_spec(mesh.id, seed=103), timeout=120)
+    err = failed.value
+    assert isinstance(err, ProblemError) and err.status == 500 and "FileNotFoundError" in err.detail
+    assert tg.status(err.job_id).error.detail == err.detail
+
+
+def test_cancel_ends_the_event_stream_and_wait_raises_the_409(tg):
+    mesh = tg.upload_mesh(box_stl((0.032, 0.05, 0.07)), filename="long.stl")
+    job = tg.submit(long_spec(mesh.id, seed=104))
+    seen = []
+    for event in tg.events(job.id, timeout=120):
+        seen.append(event)
+        if isinstance(event, ProgressEvent):
+            assert tg.cancel(job.id).id == job.id  # running: stops within a poll
+    assert isinstance(seen[-1], StatusEvent) and seen[-1].status == "canceled"
+    assert not any(isinstance(e, (ResultEvent, ErrorEvent)) for e in seen)
+    with pytest.raises(ProblemError) as late:
+        tg.wait(job.id, timeout=60)
+    assert late.value.status == 409 and "canceled" in late.value.detail
+
+    async def cancel_again() -> JobStatus:
+        async with AsyncClient(tg.base_url) as atg:
+            return await atg.cancel(job.id)
+
+    assert asyncio.run(cancel_again()).status == "canceled"  # idempotent
+
+
+# ---------------------------------------------------------------------------------------------
+# the event stream: close and reopen, and a cut connection resumed
+# ---------------------------------------------------------------------------------------------
+
+
+def test_events_reopened_after_an_event_id_bring_exactly_the_rest(tg):
+    mesh = tg.upload_mesh(box_stl((0.033, 0.05, 0.07)), filename="resume.stl")
+    job = tg.submit(small_spec(mesh.id, seed=105))
+    full = list(tg.events(job.id))
+    assert len(full) >= 4
+    for k in (0, len(full) // 2, len(full) - 2):
+        assert summary(tg.events(job.id, last_event_id=full[k].event_id)) == summary(full[k + 1:])
+
+    async def rest() -> list:
+        async with AsyncClient(tg.base_url) as atg:
+            return [e async for e in atg.events(job.id, last_event_id=full[1].event_id)]
+
+    assert summary(asyncio.run(rest())) == summary(full[2:])
+    assert list(tg.events(job.id, last_event_id=full[-1].event_id)) == []  # nothing after the end
+
+
+class CuttingProxy:
+    """A TCP proxy to the API that cuts its first connection in the middle of an event.
+
+    The first connection's response is forwarded up to 4 bytes into its ``cut_at``-th
+    ``event:`` line (that event stays incomplete), then both sockets close. Later connections are
+    forwarded whole. ``requests`` holds every request head the proxy saw.
+    """
+
+    def __init__(self, upstream_port: int, cut_at: int) -> None:
+        self.upstream_port = upstream_port
+        self.cut_at = cut_at
+        self.requests: list[bytes] = []
+        self.sock = socket.create_server(("127.0.0.1", 0))
+        self.port = self.sock.getsockname()[1]
+        self.connections = 0
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def _accept(self) -> None:
+        with contextlib.suppress(OSError):
+            while True:
+                conn, _ = self.sock.accept()
+                first = self.connections == 0
+                self.connections += 1
+                threading.Thread(target=self._serve, args=(conn, first), daemon=True).start()
+
+    def _serve(self, conn: socket.socket, cut: bool) -> None:
+        up = socket.create_connection(("127.0.0.1", self.upstream_port))
+        threading.Thread(target=self._requests, args=(conn, up), daemon=True).start()
+        seen = b""
+        with contextlib.suppress(OSError), conn, up:
+            while data := up.recv(65536):
+                if cut:
+                    seen += data
+                    at = _nth(seen, b"event: ", self.cut_at)
+                    if at >= 0:
+                        conn.sendall(data[: at + 4 - (len(seen) - len(data))])  # up to the cut
+                        conn.shutdown(socket.SHUT_RDWR)
+                        return
+                conn.sendall(data)
+
+    def _requests(self, conn: socket.socket, up: socket.socket) -> None:
+        with contextlib.suppress(OSError):
+            while data := conn.recv(65536):
+                self.requests.append(data)
+                up.sendall(data)
+
+
+def _nth(data: bytes, needle: bytes, n: int) -> int:
+    """Index of the ``n``-th occurrence of ``needle`` (1-based), -1 when there are fewer."""
+    at = -1
+    for _ in range(n):
+        at = data.find(needle, at + 1)
+        if at < 0:
+            return -1
+    return at
+
+
+@pytest.mark.parametrize("flavour", ["sync", "async"])
+def test_a_cut_event_stream_resumes_with_last_event_id_and_loses_nothing(tg, service, flavour):
+    mesh = tg.upload_mesh(box_stl((0.034 if flavour == "sync" else 0.035, 0.05, 0.07)), filename="cut.stl")
+    job = tg.submit(small_spec(mesh.id, seed=106))
+    port = int(service.base_url.rsplit(":", 1)[1])
+    proxy = CuttingProxy(port, cut_at=3)
+    url = f"http://127.0.0.1:{proxy.port}"
+    try:
+        if flavour == "sync":
+            with Client(url) as via_proxy:
+                got = list(via_proxy.events(job.id, timeout=120))
+        else:
+            async def read() -> list:
+                async with AsyncClient(url) as via_proxy:
+                    return [e async for e in via_proxy.events(job.id, timeout=120)]
+            got = asyncio.run(read())
+    finally:
+        proxy.close()
+    full = list(tg.events(job.id))
+    assert summary(got) == summary(full) and got[-1] == full[-1]  # nothing lost, nothing twice
+    heads = [r.decode("latin-1").lower() for r in proxy.requests if r.startswith(b"GET /v1/jobs/")]
+    events_heads = [h for h in heads if "/events" in h.split("\r\n")[0]]
+    assert len(events_heads) >= 2 and "last-event-id" not in events_heads[0]
+    # the cut fell inside the 3rd event: the client resumed after the 2nd
+    assert f"last-event-id: {full[1].event_id}\r\n" in events_heads[1]
+
+
+# ---------------------------------------------------------------------------------------------
+# API key
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def keyed(redis_server, tmp_path_factory) -> Iterator[Service]:
+    """API + 1 worker with ``TASKGRASP_API_KEY``."""
+    log_dir = tmp_path_factory.mktemp("client-keyed")
+    env = child_env(REDIS_URL=redis_server.url, TASKGRASP_STORE_DIR=str(log_dir / "store"),
+                    TASKGRASP_QUEUE="test-client-keyed", TASKGRASP_API_KEY=KEY)
+    port = free_port()
+    svc = Service(f"http://127.0.0.1:{port}", redis_server.url, log_dir / "store", env, log_dir)
+    try:
+        svc.procs += start_workers(1, env, log_dir, prefix="client-keyed-worker")
+        svc.procs.append(start_process([sys.executable, "-m", "api.cli", "serve", "--port", str(port),
+                                        "--workers", "0"], log_dir, "client-keyed-api", env=env, cwd=REPO))
+        wait_ready(svc.base_url, svc.procs, workers=1)
+        yield svc
+    finally:
+        for p in reversed(svc.procs):
+            p.stop()
+
+
+def test_api_key_is_sent_on_every_call_including_the_event_stream(keyed):
+    for key in (None, "wrong"):
+        with Client(keyed.base_url, api_key=key) as anon, pytest.raises(ProblemError) as denied:
+            anon.upload_mesh(box_stl(), filename="box.stl")
+        assert denied.value.status == 401 and denied.value.headers["www-authenticate"] == "Bearer"
+    with Client(keyed.base_url, api_key=KEY) as tg:
+        mesh = tg.upload_mesh(box_stl(), filename="box.stl")
+        job = tg.submit(small_spec(mesh.id, seed=107))
+        events = list(tg.events(job.id, timeout=120))
+        assert isinstance(events[-1], ResultEvent) and events[-1].result == tg.result(job.id)
+    with Client(keyed.base_url) as anon, pytest.raises(ProblemError) as denied:
+        list(anon.events(job.id))
+    assert denied.value.status == 401
+
+    async def run() -> PlanResult:
+        async with AsyncClient(keyed.base_url, api_key=KEY) as atg:
+            return await atg.wait(job.id, timeout=60)
+
+    assert asyncio.run(run()) == events[-1].result
