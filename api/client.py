@@ -276,7 +276,8 @@ class _Stream:
 # --------------------------------------------------------------------------------------------
 
 
-def _upload_parts(file: MeshFile, units: Units, filename: str | None) -> dict[str, Any]:
+def _upload_parts(file: MeshFile, units: Units, filename: str | None,
+                  max_edge_mm: float | None) -> dict[str, Any]:
     """``files`` and ``data`` of the multipart upload; the server reads the format from the name."""
     if isinstance(file, (str, os.PathLike)):
         path = Path(file)
@@ -290,7 +291,10 @@ def _upload_parts(file: MeshFile, units: Units, filename: str | None) -> dict[st
     if not filename:
         raise ValueError("upload_mesh needs filename= (e.g. 'part.stl'): the server reads the format "
                          "from its extension")
-    return {"files": {"file": (filename, content, "application/octet-stream")}, "data": {"units": units}}
+    data: dict[str, str] = {"units": units}
+    if max_edge_mm is not None:
+        data["max_edge_mm"] = repr(float(max_edge_mm))
+    return {"files": {"file": (filename, content, "application/octet-stream")}, "data": data}
 
 
 def _spec_body(spec: TaskSpec | Mapping[str, Any]) -> Any:
@@ -443,9 +447,13 @@ class Client(_Base):
     def _request(self, method: str, path: str, **kw: Any) -> httpx.Response:
         return _checked(self.http.request(method, path, **kw))
 
-    def upload_mesh(self, file: MeshFile, units: Units = "m", filename: str | None = None) -> MeshInfo:
-        """Upload a mesh file (a path, bytes or a binary file object; ``filename`` names bytes)."""
-        resp = self._request("POST", "/v1/meshes", **_upload_parts(file, units, filename))
+    def upload_mesh(self, file: MeshFile, units: Units = "m", filename: str | None = None,
+                    max_edge_mm: float | None = None) -> MeshInfo:
+        """Upload a mesh file (a path, bytes or a binary file object; ``filename`` names bytes).
+
+        ``max_edge_mm`` subdivides it on the server until no edge is longer (painting resolution).
+        """
+        resp = self._request("POST", "/v1/meshes", **_upload_parts(file, units, filename, max_edge_mm))
         return MeshInfo.model_validate(resp.json())
 
     def mesh_info(self, mesh_id: str) -> MeshInfo:
@@ -587,9 +595,10 @@ class AsyncClient(_Base):
     async def _request(self, method: str, path: str, **kw: Any) -> httpx.Response:
         return _checked(await self.http.request(method, path, **kw))
 
-    async def upload_mesh(self, file: MeshFile, units: Units = "m", filename: str | None = None) -> MeshInfo:
+    async def upload_mesh(self, file: MeshFile, units: Units = "m", filename: str | None = None,
+                          max_edge_mm: float | None = None) -> MeshInfo:
         """See `Client.upload_mesh`."""
-        resp = await self._request("POST", "/v1/meshes", **_upload_parts(file, units, filename))
+        resp = await self._request("POST", "/v1/meshes", **_upload_parts(file, units, filename, max_edge_mm))
         return MeshInfo.model_validate(resp.json())
 
     async def mesh_info(self, mesh_id: str) -> MeshInfo:

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import re
 import socket
+import subprocess
 import sys
 import threading
 from collections.abc import Iterator
@@ -32,6 +34,8 @@ from api.models import JobStatus, MeshInfo
 from core.schemas import PlanResult, TaskSpec
 
 pytestmark = pytest.mark.service
+
+README = REPO / "README.md"
 
 KEY = "client-k3y"
 
@@ -71,6 +75,9 @@ def test_sync_client_uploads_submits_streams_typed_events_and_fetches_the_result
     path.write_bytes(stl)
     assert tg.upload_mesh(path).id == mesh.id  # by path: same content, same id
     assert tg.mesh_info(mesh.id) == mesh
+    finer = tg.upload_mesh(path, max_edge_mm=20)  # subdivided on the server: its own id
+    assert finer.id != mesh.id and finer.faces > mesh.faces and finer.subdivided_from == mesh.faces
+    assert finer.max_edge == pytest.approx(0.02)
 
     job = tg.submit(small_spec(mesh.id, seed=101))
     assert isinstance(job, JobStatus) and job.mesh_id == mesh.id
@@ -329,3 +336,32 @@ def test_api_key_is_sent_on_every_call_including_the_event_stream(keyed):
             return await atg.wait(job.id, timeout=60)
 
     assert asyncio.run(run()) == events[-1].result
+
+
+# ---------------------------------------------------------------------------------------------
+# the README's example
+# ---------------------------------------------------------------------------------------------
+
+
+def readme_python_example() -> str:
+    """The code block after "With Python" in the README's Service section."""
+    text = README.read_text()
+    section = text[text.index("\n## Service"):]
+    block = re.search(r"\nWith Python[^\n]*\n+```python\n(.*?)\n```", section, re.S)
+    assert block, "README: no ```python block after 'With Python' in the Service section"
+    return block.group(1)
+
+
+def test_the_readme_python_example_runs_as_written_against_the_service(service, tmp_path):
+    code = readme_python_example()
+    assert code.count("http://127.0.0.1:8000") == 1 and code.count('"part.stl"') == 1
+    part = tmp_path / "part.stl"
+    part.write_bytes(box_stl((40.0, 60.0, 100.0)))  # millimetres, as the example declares
+    code = code.replace("http://127.0.0.1:8000", service.base_url).replace('"part.stl"', repr(str(part)))
+    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+    lines = run.stdout.splitlines()
+    assert any(re.fullmatch(r"robustness \d+%: \d+ grasps", line) for line in lines), run.stdout
+    quality = float(lines[-1].split()[0])
+    assert 0.0 <= quality <= 1.0 and "[[" in lines[-1], lines[-1]
