@@ -125,6 +125,8 @@ export const api = {
     return request("POST", "/v1/meshes", { form }).then((r) => r.body);
   },
   meshInfo: (id) => request("GET", `/v1/meshes/${id}`).then((r) => r.body),
+  subdivideMesh: (id, maxEdgeMm) =>
+    request("POST", `/v1/meshes/${id}/subdivide`, { json: { max_edge_mm: maxEdgeMm } }).then((r) => r.body),
   geometry: (id) => request("GET", `/v1/meshes/${id}/geometry`).then((r) => r.body),
   examples: () => request("GET", "/v1/examples").then((r) => r.body),
   exampleMesh: (name) => request("POST", `/v1/examples/${encodeURIComponent(name)}/mesh`).then((r) => r.body),

@@ -70,7 +70,7 @@ const gravityVec = vectorField($("gravity-vec"), "gravity", { step: 0.1 });
 // number fields are built in init(), once the schema's defaults are known
 let sampling = numberFields($("sampling-fields"), "sampling", SAMPLING_FIELDS, () => {});
 let robustness = numberFields($("robustness-fields"), "robustness", ROBUSTNESS_FIELDS, () => {});
-const gripper = numberFields($("gripper-fields"), "gripper", GRIPPER_FIELDS, () => {});
+const gripper = numberFields($("gripper-fields"), "gripper", GRIPPER_FIELDS, () => updatePaintResolution());
 
 function resetSettings() {
   sampling.reset();
@@ -185,7 +185,8 @@ $("wrench-clear").addEventListener("click", () => wrench.clear());
 // object: upload or example
 // ---------------------------------------------------------------------------------------------
 
-function fmt(v, digits = 3) { return Number(v).toPrecision(digits).replace(/\.?0+$/, ""); }
+// (not toPrecision + stripping zeros: that turned 120 into "12")
+function fmt(v, digits = 3) { return String(+Number(v).toPrecision(digits)); }
 
 function showMeshInfo(info) {
   const dl = $("mesh-info");
@@ -199,6 +200,9 @@ function showMeshInfo(info) {
     ["volume", `${fmt(info.volume * 1e6, 4)} cm³`],
     ["watertight", info.watertight ? "yes" : "no"],
   ];
+  if (info.subdivided_from) {
+    rows.push(["subdivided", `from ${Number(info.subdivided_from).toLocaleString()} faces, max edge ${fmt(info.max_edge * 1000, 4)} mm`]);
+  }
   dl.innerHTML = "";
   for (const [k, v] of rows) {
     const dt = document.createElement("dt"); dt.textContent = k;
@@ -235,9 +239,12 @@ $("units-reupload").addEventListener("click", () => {
   uploadFile(state.file);
 });
 
-/** Show a stored mesh; `file` is the upload it came from (null for examples and task files). */
-async function loadMesh(info, file = null) {
-  const geom = await api.geometry(info.id);
+/**
+ * Show a stored mesh; `file` is the upload it came from (null for examples and task files), `geom`
+ * its geometry when already fetched.
+ */
+async function loadMesh(info, file = null, geom = null) {
+  geom = geom || await api.geometry(info.id);
   if (geom.faces.length / 3 !== info.faces) console.warn("face count differs between info and geometry");
   if (state.job) { // results of a job on the previous mesh must not land on this one
     closeEvents();
@@ -251,6 +258,9 @@ async function loadMesh(info, file = null) {
   wrench.clear();
   clearResults();
   showMeshInfo(info);
+  state.longestEdge = longestEdge(geom.vertices, geom.faces);
+  $("max-edge").value = String(info.max_edge ? +(info.max_edge * 1000).toPrecision(6) : paintMaxEdgeMm(padSize()));
+  updatePaintResolution();
   $("empty").classList.add("hidden");
   const mm = viewer.size * 1000;
   $("brush-range").min = String(+(mm / 200).toPrecision(2));
@@ -276,6 +286,77 @@ async function uploadFile(file) {
 }
 
 $("mesh-file").addEventListener("change", (e) => { if (e.target.files[0]) uploadFile(e.target.files[0]); });
+
+// paint resolution: a stay-out face is a whole triangle, so a coarse mesh is subdivided to paint finely
+
+/** Longest edge of flat geometry (vertices in metres), metres. */
+function longestEdge(vertices, faces) {
+  let best = 0;
+  for (let f = 0; f < faces.length; f += 3) {
+    for (let c = 0; c < 3; c++) {
+      const a = 3 * faces[f + c], b = 3 * faces[f + (c + 1) % 3];
+      best = Math.max(best, Math.hypot(vertices[a] - vertices[b], vertices[a + 1] - vertices[b + 1], vertices[a + 2] - vertices[b + 2]));
+    }
+  }
+  return best;
+}
+
+/** The gripper pad's smaller side, metres (the planner's yardstick for long stay-out faces). */
+function padSize() {
+  const preset = state.presets[$("gripper-preset").value];
+  const g = { ...(preset ? preset.params : {}), ...gripper.get() };
+  return Math.min(g.finger_width || Infinity, g.finger_depth || Infinity);
+}
+
+/** A max edge to paint with, mm: about a quarter of the pad, rounded down to 1, 2 or 5 × 10^k (5 without a pad). */
+function paintMaxEdgeMm(pad) {
+  if (!Number.isFinite(pad) || !(pad > 0)) return 5;
+  const quarter = (pad * 1000) / 4;
+  const decade = 10 ** Math.floor(Math.log10(quarter));
+  return +(decade * [10, 5, 2, 1].find((step) => step * decade <= quarter * (1 + 1e-9))).toPrecision(6);
+}
+
+/** Highlight the paint-resolution control, with a hint, when the mesh's faces are longer than the pad. */
+function updatePaintResolution() {
+  const pad = padSize();
+  const longest = state.mesh ? state.longestEdge || 0 : 0;
+  const coarse = Number.isFinite(pad) && longest > pad;
+  $("paint-res").classList.toggle("coarse", coarse);
+  $("paint-res-hint").classList.toggle("hidden", !coarse);
+  $("paint-res-hint").textContent = coarse
+    ? `Faces up to ${fmt(longest * 1000)} mm long, longer than the ${fmt(pad * 1000)} mm gripper pad: a painted ` +
+      "stay-out face is a whole triangle, so paint after subdividing."
+    : "";
+  $("subdivide").disabled = !state.mesh;
+}
+
+/** Replace the mesh on screen by its subdivision (a new stored mesh), carrying the painting and wrench over. */
+async function subdivideMesh() {
+  const before = state.mesh;
+  const mm = Number($("max-edge").value);
+  if (!before) return;
+  if (!(mm > 0 && Number.isFinite(mm))) { showMessage("The max edge must be a positive length in mm.", "warn"); return; }
+  try {
+    setBusy(`subdividing to a ${mm} mm max edge…`);
+    const info = await api.subdivideMesh(before.id, mm);
+    if (info.id === before.id) { showMessage(`No edge is longer than ${mm} mm: the mesh is unchanged.`, "info"); return; }
+    const geom = await api.geometry(info.id);
+    const painted = brush.carryOver(geom.vertices, geom.faces);
+    const task = wrench.spec();
+    const radius = brush.radius;
+    await loadMesh(info, state.file, geom);
+    brush.setFaces(painted);
+    wrench.load(task);
+    setBrushRadius(radius * 1000);
+    showMessage(`Subdivided ${before.faces.toLocaleString()} faces into ${info.faces.toLocaleString()} ` +
+      `(no edge over ${mm} mm)${painted.length ? `; ${painted.length.toLocaleString()} stay-out faces carried over` : ""}.`, "info");
+  } catch (err) {
+    showError(err, "Could not subdivide the mesh:");
+  } finally {
+    setBusy(null);
+  }
+}
+$("subdivide").addEventListener("click", subdivideMesh);
 
 // drop a mesh (or a task .json) onto the viewer
 const viewport = document.querySelector(".viewport");
@@ -433,6 +514,7 @@ function fillGripper() {
   if (!p) return;
   gripper.set(p.params);
   $("gripper-source").textContent = p.source ? `Source: ${p.source}` : "";
+  updatePaintResolution();
 }
 $("gripper-preset").addEventListener("change", fillGripper);
 

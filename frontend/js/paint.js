@@ -41,6 +41,31 @@ export class StayOutBrush {
 
   clear() { this.setFaces([]); }
 
+  /**
+   * The stay-out faces of a finer mesh of the same surface: every face whose centroid lies on a
+   * face painted here. Call it before the viewer shows the new mesh (it uses the current one).
+   * @param {number[]} vertices  the new mesh's flat vertices, metres
+   * @param {number[]} faces     its flat faces
+   * @returns {number[]} face ids of the new mesh, ascending
+   */
+  carryOver(vertices, faces) {
+    const bvh = this.viewer.mesh.geometry.boundsTree;
+    const reach = 1e-6 * this.viewer.size; // float32 positions: a centroid on a face is within ~1e-7 of it
+    const p = new THREE.Vector3();
+    const hit = {};
+    const out = [];
+    if (!this.count) return out;
+    for (let f = 0; f < faces.length / 3; f++) {
+      p.set(0, 0, 0);
+      for (let c = 0; c < 3; c++) {
+        const v = 3 * faces[3 * f + c];
+        p.x += vertices[v] / 3; p.y += vertices[v + 1] / 3; p.z += vertices[v + 2] / 3;
+      }
+      if (bvh.closestPointToPoint(p, hit, 0, reach) && hit.distance <= reach && this.isStay[hit.faceIndex]) out.push(f);
+    }
+    return out;
+  }
+
   invert() {
     for (let f = 0; f < this.isStay.length; f++) this.isStay[f] ^= 1;
     this._recount();
