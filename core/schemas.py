@@ -6,10 +6,14 @@ frame (the mesh file's frame after unit scaling).
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from typing import Annotated, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from core.frames import GripperFrames, LinearJoint
 from core.presets import DEFAULT_PRESET, PRESETS
 
 #: A finite 3-vector.
@@ -78,8 +82,63 @@ class ObjectSpec(StrictModel):
     )
 
 
+#: A URDF link or joint name.
+UrdfName = Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z_][A-Za-z0-9_./-]*$")]
+#: How far a given quaternion's norm may be from 1 (it is then normalised).
+QUATERNION_NORM_TOL = 1e-3
+
+
+class PoseSpec(StrictModel):
+    """A rigid transform: a translation and a rotation as a unit quaternion."""
+
+    translation: Vec3 = Field(description="Translation, m.", examples=[(0.0, 0.0, 0.13)])
+    quaternion: tuple[float, float, float, float] = Field(
+        description=f"Rotation as a unit quaternion (x, y, z, w), the ROS order; normalised when its "
+        f"norm is within {QUATERNION_NORM_TOL} of 1, rejected otherwise.",
+        examples=[(0.0, 0.0, 0.7071068, 0.7071068)],
+    )
+
+    @field_validator("quaternion")
+    @classmethod
+    def _unit(cls, q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+        norm = math.sqrt(sum(v * v for v in q))
+        if abs(norm - 1.0) > QUATERNION_NORM_TOL:
+            raise ValueError(f"quaternion (x, y, z, w) must have norm 1, got {norm:.6g}")
+        return tuple(v / norm for v in q)
+
+    def matrix(self) -> np.ndarray:
+        """The (4, 4) transform."""
+        from core.frames import pose_matrix
+
+        return pose_matrix(self.translation, self.quaternion)
+
+
+class FingerJointSpec(StrictModel):
+    """A finger joint whose position is linear in the jaw opening (prismatic fingers, or a
+    linearised revolute one): ``position = multiplier × width + offset``, clipped to the limits."""
+
+    name: UrdfName = Field(description="Joint name, as in the gripper's URDF.")
+    multiplier: float = Field(ge=-1e3, le=1e3, description="Joint units (m or rad) per metre of jaw "
+                              "opening, e.g. 0.5 for a prismatic finger that moves half the opening.")
+    offset: float = Field(default=0.0, ge=-1e3, le=1e3,
+                          description="Joint position at zero opening (m or rad).")
+    lower: float = Field(ge=-1e3, le=1e3, description="Lower joint limit (m or rad).")
+    upper: float = Field(ge=-1e3, le=1e3, description="Upper joint limit (m or rad).")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> FingerJointSpec:
+        if self.lower > self.upper:
+            raise ValueError(f"finger joint {self.name!r}: lower limit {self.lower} is above upper "
+                             f"{self.upper}")
+        return self
+
+
 class GripperSpec(StrictModel):
-    """A parametric parallel-jaw gripper. Unset fields are filled in from `preset`."""
+    """A parametric parallel-jaw gripper. Unset fields are filled in from `preset`.
+
+    `base_link`, `base_to_tcp` and `finger_joints` only affect how grasps are exported for a robot
+    (`Grasp.base_pose`, the export formats); planning uses the box model.
+    """
 
     preset: str = Field(
         default=DEFAULT_PRESET,
@@ -109,6 +168,23 @@ class GripperSpec(StrictModel):
     force_limit: float | None = Field(
         default=None, gt=0, le=1e4, description="Largest normal force one jaw can apply, N."
     )
+    base_link: UrdfName | None = Field(
+        default=None,
+        description="Name of the gripper's root link (URDF), the frame `base_to_tcp` starts from; "
+        "null: the preset's (e.g. robotiq_arg2f_base_link, panda_hand).",
+    )
+    base_to_tcp: PoseSpec | None = Field(
+        default=None,
+        description="The TCP frame in the base link frame (T_base←tcp; TCP: +Z approach, +X closing, "
+        "origin at the grasp centre). Null: the preset's, from the vendor's URDF (for the Robotiq "
+        "presets it depends on the opening); a given one is the same for every opening.",
+    )
+    finger_joints: list[FingerJointSpec] | None = Field(
+        default=None,
+        max_length=16,
+        description="Finger joints and their map from jaw opening to joint position, for robot "
+        "postures (MoveIt, Isaac); null: the preset's.",
+    )
 
     @field_validator("preset")
     @classmethod
@@ -126,12 +202,36 @@ class GripperSpec(StrictModel):
             raise ValueError("gripper.min_width must be smaller than gripper.max_width")
         if self.finger_length < self.finger_depth:
             raise ValueError("gripper.finger_length must be at least gripper.finger_depth")
+        names = [j.name for j in self.finger_joints or []]
+        if len(set(names)) < len(names):
+            raise ValueError(f"gripper.finger_joints names must be unique, got {names}")
         return self
 
     @property
     def tcp_depth(self) -> float:
         """Distance from the palm face to the TCP (the pad centre), m."""
         return self.finger_length - self.finger_depth / 2.0
+
+    @property
+    def frames(self) -> GripperFrames:
+        """The preset's `GripperFrames` with this spec's `base_link`, `base_to_tcp` and
+        `finger_joints` in place of the preset's where given."""
+        frames = PRESETS[self.preset].frames
+        changes: dict = {}
+        if self.base_link is not None:
+            changes["base_link"] = self.base_link
+        if self.base_to_tcp is not None:
+            matrix = self.base_to_tcp.matrix()
+            changes.update(rotation=tuple(map(tuple, matrix[:3, :3].tolist())),
+                           tcp=tuple(matrix[:3, 3].tolist()), tcp_from_linkage=False)
+        if self.finger_joints is not None:
+            changes.update(linkage=None, mimic_joints=(), joints=tuple(
+                LinearJoint(j.name, j.multiplier, j.offset, j.lower, j.upper) for j in self.finger_joints))
+        if changes:
+            changes["notes"] = "custom: " + ", ".join(k for k in ("base_link", "base_to_tcp", "finger_joints")
+                                                      if getattr(self, k) is not None)
+            frames = dataclasses.replace(frames, **changes)
+        return frames
 
 
 class SamplingSpec(StrictModel):
@@ -235,6 +335,12 @@ class Grasp(StrictModel):
     pose: list[list[float]] = Field(
         description="4×4 pose of the TCP frame in the object frame (row-major, metres)."
     )
+    base_pose: list[list[float]] | None = Field(
+        default=None,
+        description="4×4 pose of the gripper's base link (`PlanResult.frames.base_link`, with the "
+        "vendor's axes) in the object frame (row-major, metres): pose · inv(T_base←tcp(width)). Set "
+        "in every PlanResult; null in SSE progress events.",
+    )
     quality: float = Field(ge=0, le=1, description="Robustness r: fraction of perturbations that succeed.")
     quality_ci: tuple[float, float] = Field(description="95 % Wilson interval for r.")
     failures: Failures = Field(description="Perturbations lost, by reason.")
@@ -268,6 +374,25 @@ class Stats(StrictModel):
     total_seconds: float = Field(ge=0, description="Wall time of the whole plan, s.")
 
 
+OBJECT_FRAME = ("the mesh file's own frame after unit scaling (metres, no re-centring): every pose, "
+                "point and vector of this result is in it")
+TCP_CONVENTION = ("TCP frame: origin at the grasp centre (midpoint of the contacts), +Z approach (palm → "
+                  "object), +X closing axis (jaw 1 → jaw 2), Y = Z × X")
+
+
+class ResultFrames(StrictModel):
+    """Which frames the result's poses are in, and the gripper frames used for `base_pose`."""
+
+    object_frame: str = Field(default=OBJECT_FRAME, description="The frame of every pose of the result.")
+    tcp: str = Field(default=TCP_CONVENTION, description="The TCP frame `Grasp.pose` is the pose of.")
+    base_link: str = Field(description="The gripper link `Grasp.base_pose` is the pose of.")
+    joint_names: list[str] = Field(description="Finger joints the exports give positions for.")
+    mimic_joints: list[str] = Field(default_factory=list,
+                                    description="Joints that follow those (URDF mimic).")
+    source: str = Field(default="", description="Where the gripper frames come from.")
+    notes: str = Field(default="", description="Estimates and caveats of the gripper frames.")
+
+
 class PlanResult(StrictModel):
     """Grasps ranked by robustness for one mesh and task."""
 
@@ -280,3 +405,22 @@ class PlanResult(StrictModel):
     length_scale: float = Field(gt=0, description="Torque scale: torques are divided by it, m.")
     warnings: list[str] = Field(default_factory=list, description="Things the user should know.")
     version: str = Field(description="taskgrasp version that produced the result.")
+    frames: ResultFrames | None = Field(
+        default=None, description="Frames of the poses and the gripper frames (filled in from `spec`)."
+    )
+
+    @model_validator(mode="after")
+    def _fill_frames(self) -> PlanResult:
+        """Derive `frames` and every grasp's `base_pose` from the spec's gripper when missing."""
+        frames = self.spec.gripper.frames
+        if self.frames is None:
+            self.frames = ResultFrames(**frames.describe())
+        todo = [i for i, g in enumerate(self.grasps) if g.base_pose is None]
+        if todo:
+            tcp = np.array([self.grasps[i].pose for i in todo], dtype=float)
+            base = frames.base_poses(tcp, np.array([self.grasps[i].width for i in todo]))
+            grasps = list(self.grasps)
+            for k, i in enumerate(todo):
+                grasps[i] = grasps[i].model_copy(update={"base_pose": base[k].tolist()})
+            self.grasps = grasps
+        return self
