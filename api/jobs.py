@@ -6,7 +6,11 @@ running or succeeded returns that job; a failed or canceled job is run afresh.
 
 Status comes from the Redis record the worker keeps (`worker.state`), reconciled with RQ's
 own view (a worker that died leaves the record ``running`` while RQ retries or fails the job);
-once Redis has forgotten a job, from the final record in the store.
+once Redis has forgotten a job, from its record in the store: the final one of a finished job, or
+the one written at submission, which then says the job was lost with Redis's data.
+
+Each submission is a run with its own ``run_id`` (in the record and the RQ job's ``meta``): a
+worker's writes for an older run of the same job are dropped (`worker.state`).
 """
 
 from __future__ import annotations
@@ -34,8 +38,9 @@ log = logging.getLogger(__name__)
 JOB_FUNCTION = "worker.jobs.plan_job"
 #: Seconds a client should wait before retrying a 429.
 RETRY_AFTER_S = 10
-#: How long a submit lock is held at most, s (guards two identical submits at once).
-SUBMIT_LOCK_S = 10
+#: How long a submission waits for the job's lock at most, s (its holder frees it within ms,
+#: or it expires after `worker.state.LOCK_TTL_S`).
+SUBMIT_LOCK_S = state.LOCK_TTL_S + 1
 
 
 def canonical_spec_json(spec: TaskSpec) -> str:
@@ -86,10 +91,6 @@ def check_spec_limits(spec: TaskSpec, settings: Settings) -> None:
                                + "; ".join(dict.fromkeys(e["msg"] for e in errors)))
 
 
-def _submit_lock(job_id: str) -> str:
-    return f"taskgrasp:job:{job_id}:submit"
-
-
 def _rq_status(services: Services, job_id: str) -> str | None:
     try:
         job = Job.fetch(job_id, connection=services.redis, serializer=JSONSerializer)
@@ -99,29 +100,42 @@ def _rq_status(services: Services, job_id: str) -> str | None:
     return status.value if isinstance(status, JobStatus) else status
 
 
+def _settle(services: Services, body: dict[str, Any], status: str,
+            error: dict | None = None) -> dict[str, Any]:
+    """End the body's run with ``status`` (only if it is still the job's run); the body after."""
+    r, job_id = services.redis, body["id"]
+    final = state.finish(r, job_id, body["run_id"], status, services.settings.result_ttl_s, error)
+    if final is None:  # a newer run replaced it meanwhile
+        return state.read_status(r, job_id) or body
+    services.store.put_record(job_id, final)
+    return final
+
+
 def _reconcile(services: Services, body: dict[str, Any]) -> dict[str, Any]:
     """Bring a non-terminal record in line with RQ when a worker died under it."""
     if body["status"] not in ("queued", "running"):
         return body
     rq_status = _rq_status(services, body["id"])
-    ttl = services.settings.result_ttl_s
     r = services.redis
-    if rq_status is None and not r.exists(_submit_lock(body["id"])):
+    if rq_status is None and not r.exists(state.lock_key(body["id"])):
         detail = "the job vanished from the queue (Redis lost it); submit the spec again"
-        error = problem(500, detail, title="Job lost", kind="job-lost")
-        body = state.finish(r, body["id"], "failed", ttl, error)
-        services.store.put_record(body["id"], body)
-    elif rq_status == "failed":
+        return _settle(services, body, "failed", problem(500, detail, title="Job lost", kind="job-lost"))
+    if rq_status == "failed":
         detail = "the worker running this job died and no retries are left"
-        error = problem(500, detail, title="Job failed", kind="worker-lost")
-        body = state.finish(r, body["id"], "failed", ttl, error)
-        services.store.put_record(body["id"], body)
-    elif rq_status == "canceled":  # RQ dropped it from the queue; a racing record write lost
-        body = state.finish(r, body["id"], "canceled", ttl)
-        services.store.put_record(body["id"], body)
-    elif body["status"] == "running" and rq_status in ("queued", "scheduled"):
-        body = state.update(r, body["id"], ttl, status="queued", stage="retrying")
+        return _settle(services, body, "failed", problem(500, detail, title="Job failed", kind="worker-lost"))
+    if rq_status == "canceled":  # RQ dropped it from the queue; a racing record write lost
+        return _settle(services, body, "canceled")
+    if body["status"] == "running" and rq_status in ("queued", "scheduled"):
+        ttl = services.settings.result_ttl_s
+        return state.update(r, body["id"], body["run_id"], ttl, status="queued", stage="retrying") or body
     return body
+
+
+def _lost(record: dict[str, Any]) -> dict[str, Any]:
+    """The status of a job whose store record says unfinished but whose Redis record is gone."""
+    detail = ("Redis lost this job before it finished (Redis restarted empty, failed over or was "
+              "flushed); submit the spec again to rerun it")
+    return {**record, "status": "failed", "error": problem(500, detail, title="Job lost", kind="job-lost")}
 
 
 def get_status(services: Services, job_id: str) -> dict[str, Any] | None:
@@ -130,9 +144,9 @@ def get_status(services: Services, job_id: str) -> dict[str, Any] | None:
     if body is not None:
         return _reconcile(services, body)
     record = services.store.read_record(job_id)
-    if record is not None:
-        return record
-    return None
+    if record is not None and record["status"] not in state.TERMINAL:
+        return _lost(record)
+    return record
 
 
 def require_status(services: Services, job_id: str) -> dict[str, Any]:
@@ -159,42 +173,57 @@ def _forget_rq_job(r, job_id: str) -> None:
         r.delete(Job.key_for(job_id))
 
 
+#: Statuses in which a resubmission returns the job instead of running it again.
+_KEPT = ("queued", "running", "succeeded")
+
+
 def submit(services: Services, spec: TaskSpec) -> dict[str, Any]:
-    """Enqueue the spec's job unless it is already queued, running or done; return its status."""
+    """Enqueue the spec's job unless it is already queued, running or done; return its status.
+
+    A (re)submission is a new run: under the job's lock, it drops the old RQ job, result and
+    record, writes a record with a fresh ``run_id`` (also to the store, so a job Redis loses is
+    reported lost rather than unknown), and enqueues the RQ job with that run id in its meta.
+    """
     check_spec_limits(spec, services.settings)
     check_spec_against_mesh(spec, services)
     job_id = job_id_for(spec)
-    r = services.redis
-    settings = services.settings
     existing = get_status(services, job_id)
-    if existing is not None and existing["status"] in ("queued", "running", "succeeded"):
+    if existing is not None and existing["status"] in _KEPT:
         return existing
-    lock = _submit_lock(job_id)
-    if not r.set(lock, "1", nx=True, ex=SUBMIT_LOCK_S):
-        return get_status(services, job_id) or state.status_body(job_id, {"mesh_id": spec.mesh_id})
-    try:
-        queue = services.queue
-        if queue.count >= settings.max_queued:
-            raise ApiError(429, f"{queue.count} jobs are queued (limit {settings.max_queued}); retry later",
-                           title="Too many jobs", kind="queue-full",
-                           headers={"Retry-After": str(RETRY_AFTER_S)})
-        _forget_rq_job(r, job_id)
-        services.store.delete_result(job_id)
-        body = state.create(r, job_id, spec.mesh_id, settings.result_ttl_s)
-        queue.enqueue(
-            JOB_FUNCTION,
-            args=(job_id, spec.mesh_id, spec.model_dump(mode="json")),
-            job_id=job_id,
-            job_timeout=settings.job_timeout_s,
-            result_ttl=settings.result_ttl_s,
-            failure_ttl=settings.result_ttl_s,
-            retry=Retry(max=settings.job_retries) if settings.job_retries else None,
-            description=f"plan mesh {spec.mesh_id[:12]}",
-        )
-        log.info("job %s queued (mesh %s)", job_id, spec.mesh_id)
-        return body
-    finally:
-        r.delete(lock)
+    r = services.redis
+    with state.job_lock(r, job_id, SUBMIT_LOCK_S) as locked:
+        if not locked:
+            raise ApiError(503, f"job {job_id} is locked by another submission or its worker; retry",
+                           title="Job busy", kind="job-busy", headers={"Retry-After": "1"})
+        existing = get_status(services, job_id)  # a concurrent submission may have won the lock
+        if existing is not None and existing["status"] in _KEPT:
+            return existing
+        return _enqueue(services, spec, job_id)
+
+
+def _enqueue(services: Services, spec: TaskSpec, job_id: str) -> dict[str, Any]:
+    """Start a new run of the job (the caller holds the job's lock)."""
+    r, settings, queue = services.redis, services.settings, services.queue
+    if queue.count >= settings.max_queued:
+        raise ApiError(429, f"{queue.count} jobs are queued (limit {settings.max_queued}); retry later",
+                       title="Too many jobs", kind="queue-full", headers={"Retry-After": str(RETRY_AFTER_S)})
+    _forget_rq_job(r, job_id)
+    services.store.delete_result(job_id)
+    body = state.create(r, job_id, spec.mesh_id, settings.result_ttl_s)
+    services.store.put_record(job_id, body)
+    queue.enqueue(
+        JOB_FUNCTION,
+        args=(job_id, spec.mesh_id, spec.model_dump(mode="json")),
+        job_id=job_id,
+        meta={"run_id": body["run_id"]},
+        job_timeout=settings.job_timeout_s,
+        result_ttl=settings.result_ttl_s,
+        failure_ttl=settings.result_ttl_s,
+        retry=Retry(max=settings.job_retries) if settings.job_retries else None,
+        description=f"plan mesh {spec.mesh_id[:12]}",
+    )
+    log.info("job %s queued as run %s (mesh %s)", job_id, body["run_id"], spec.mesh_id)
+    return body
 
 
 def cancel(services: Services, job_id: str) -> dict[str, Any]:

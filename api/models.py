@@ -80,6 +80,9 @@ class JobStatus(BaseModel):
     mesh_id: str | None
     grasps_so_far: int = Field(description="Grasps evaluated so far.")
     attempt: int = Field(0, description="Runs started (> 1 after a retry).")
+    run_id: str | None = Field(None, description="Id of this submission's run (16 hex): a failed or "
+                               "canceled job submitted again is a new run with a new id; writes of an "
+                               "older run of the same job are dropped. Null for jobs from before run ids.")
 
 
 class Example(BaseModel):

@@ -62,6 +62,11 @@ class Settings(BaseSettings):
     frontend_dir: Path | None = Field(
         default=None, description="Directory of the web UI (default: the repository's frontend/)."
     )
+    test_hold_dir: Path | None = Field(
+        default=None,
+        description="Tests only: a job pauses at its start / before its final write while a file "
+        "`start` / `final` exists in this directory (it touches `start.held` / `final.held` then).",
+    )
 
 
 @lru_cache

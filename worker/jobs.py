@@ -8,12 +8,21 @@ The API enqueues ``worker.jobs.plan_job`` by name. Outcomes:
   not retried (it would fail again);
 - cancel (the flag, polled by ``should_stop``): ``canceled``;
 - anything else (a bug, a lost resource): re-raised so RQ's ``Retry`` runs the job again; the
-  record goes back to ``queued`` while retries are left, else ``failed``.
+  record goes back to ``queued`` while retries are left, else ``failed``;
+- superseded: the job was resubmitted (a new run) or Redis lost its record while this run was
+  on its way. Every write of a run is conditional on its run id (``job.meta["run_id"]``, see
+  `worker.state`), so a superseded run writes nothing more: it logs, stops and returns.
+
+The final writes (result file, final record in the store, terminal status in Redis) happen under
+the job's lock after a check that the run is still current, so a resubmission cannot slip between
+the check and the writes.
 """
 
 from __future__ import annotations
 
 import logging
+import time
+from pathlib import Path
 from typing import Any
 
 from rq import get_current_job
@@ -28,60 +37,105 @@ from worker.store import Store
 log = logging.getLogger(__name__)
 
 
-def _finish(r, store: Store, job_id: str, status: str, ttl_s: int, error: dict | None = None) -> None:
-    body = state.finish(r, job_id, status, ttl_s, error)
-    store.put_record(job_id, body)
+#: Longest pause of the test hook (`_hold`), s.
+HOLD_MAX_S = 120.0
+
+
+def _hold(point: str) -> None:
+    """Test hook (``TASKGRASP_TEST_HOLD_DIR``): wait while ``{dir}/{point}`` exists.
+
+    Touches ``{dir}/{point}.held`` when it starts waiting, so a test knows the run got here.
+    Waits at most `HOLD_MAX_S`. Does nothing unless the setting is given.
+    """
+    hold_dir = get_settings().test_hold_dir
+    if hold_dir is None or not (Path(hold_dir) / point).exists():
+        return
+    log.warning("test hold at %r: waiting while %s exists", point, Path(hold_dir) / point)
+    (Path(hold_dir) / f"{point}.held").touch()
+    deadline = time.monotonic() + HOLD_MAX_S
+    while (Path(hold_dir) / point).exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
+def _superseded(r, job_id: str, run_id: str | None, what: str) -> dict[str, Any]:
+    log.warning("job %s: run %s is no longer the job's current run (now: %s); %s dropped, stopping",
+                job_id, run_id, state.current_run(r, job_id) or "no record", what)
+    return {"status": "superseded"}
+
+
+def _finish(r, store: Store, job_id: str, run_id: str | None, status: str, ttl_s: int,
+            error: dict | None = None, result_json: str | None = None) -> dict[str, Any]:
+    """Write a run's outcome (result file, terminal status, final record) if the run is current."""
+    _hold("final")
+    with state.job_lock(r, job_id) as locked:
+        if not locked:
+            log.warning("job %s: its lock stayed taken; writing the %s outcome without it", job_id, status)
+        if not state.is_current(r, job_id, run_id):
+            return _superseded(r, job_id, run_id, f"its {status} outcome")
+        if result_json is not None:
+            store.put_result(job_id, result_json)
+        body = state.finish(r, job_id, run_id, status, ttl_s, error)
+        if body is None:
+            return _superseded(r, job_id, run_id, f"its {status} status")
+        store.put_record(job_id, body)
+    return {"status": status}
 
 
 def plan_job(job_id: str, mesh_id: str, spec: dict[str, Any]) -> dict[str, Any]:
-    """Plan grasps for a stored mesh and a normalised TaskSpec dict.
+    """Plan grasps for a stored mesh and a normalised TaskSpec dict, as run ``job.meta["run_id"]``.
 
     Returns
     -------
     dict
-        A small summary (``status``, ``grasps``); the PlanResult itself is in the store.
+        A small summary (``status``: an outcome or ``superseded``; ``grasps``); the PlanResult
+        itself is in the store.
     """
     from core import plan
     from core.errors import PlanCancelledError, TaskgraspError
 
     job = get_current_job()
     r = job.connection
+    run_id = (job.meta or {}).get("run_id")
     settings = get_settings()
     store = Store(settings.store_dir)
     ttl = settings.result_ttl_s
 
+    _hold("start")
     if state.cancel_requested(r, job_id):
-        _finish(r, store, job_id, "canceled", ttl)
-        return {"status": "canceled"}
-    r.hincrby(state.record_key(job_id), "attempt", 1)
-    state.update(r, job_id, ttl, status="running", stage="loading", progress=0.0,
-                 started_at=state.now_iso(), ended_at=None, error=None)
-    reporter = Reporter(r, job_id, ttl)
+        return _finish(r, store, job_id, run_id, "canceled", ttl)
+    started = state.update(r, job_id, run_id, ttl, unfinished=True, increment="attempt", status="running",
+                           stage="loading", progress=0.0, started_at=state.now_iso(), ended_at=None,
+                           error=None)
+    if started is None:  # resubmitted, canceled while queued, or lost with Redis's data
+        return _superseded(r, job_id, run_id, "its start")
+    reporter = Reporter(r, job_id, run_id, ttl)
     try:
         mesh = store.load_mesh(mesh_id)
         result = plan(mesh, spec, progress=reporter, should_stop=reporter.should_stop)
     except PlanCancelledError:
+        if reporter.superseded:
+            return _superseded(r, job_id, run_id, "the rest of the run")
         log.info("job %s canceled", job_id)
-        _finish(r, store, job_id, "canceled", ttl)
-        return {"status": "canceled"}
+        return _finish(r, store, job_id, run_id, "canceled", ttl)
     except TaskgraspError as err:
         log.info("job %s failed: %s", job_id, err)
-        _finish(r, store, job_id, "failed", ttl, from_exception(err, 422))
-        return {"status": "failed"}
+        return _finish(r, store, job_id, run_id, "failed", ttl, from_exception(err, 422))
     except JobTimeoutException:
         detail = f"the job ran longer than the job timeout ({job.timeout} s)"
         err_body = problem(504, detail, title="Job timed out", kind="job-timeout")
-        _finish(r, store, job_id, "failed", ttl, err_body)
-        return {"status": "failed"}
+        return _finish(r, store, job_id, run_id, "failed", ttl, err_body)
     except Exception as err:
         log.exception("job %s crashed", job_id)
+        if not state.is_current(r, job_id, run_id):  # no retry of a superseded run: it would
+            return _superseded(r, job_id, run_id, "its crash")  # re-enqueue the new run's RQ job
         if (job.retries_left or 0) > 0:
-            state.update(r, job_id, ttl, status="queued", stage="retrying")
+            state.update(r, job_id, run_id, ttl, status="queued", stage="retrying")
         else:
             detail = f"internal error while planning: {type(err).__name__}: {err}"
-            _finish(r, store, job_id, "failed", ttl, problem(500, detail, kind="internal"))
+            _finish(r, store, job_id, run_id, "failed", ttl, problem(500, detail, kind="internal"))
         raise
     reporter.flush()
-    store.put_result(job_id, result.model_dump_json())
-    _finish(r, store, job_id, "succeeded", ttl)
-    return {"status": "succeeded", "grasps": len(result.grasps)}
+    if reporter.superseded:
+        return _superseded(r, job_id, run_id, "its result")
+    outcome = _finish(r, store, job_id, run_id, "succeeded", ttl, result_json=result.model_dump_json())
+    return {**outcome, "grasps": len(result.grasps)}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 from typing import Any
 
@@ -9,6 +10,7 @@ from redis import Redis
 
 from worker import state
 
+log = logging.getLogger(__name__)
 #: Progress events per second at most (the SSE stream and the UI need no more).
 MIN_INTERVAL_S = 0.1
 #: How often ``should_stop`` asks Redis at most; cancel lands within about this long.
@@ -29,12 +31,17 @@ class Reporter:
     Progress events carry only the grasps that changed: ``grasps`` replaces the client's list
     from index ``grasps_offset`` on (``list = list[:offset] + grasps``), and ``grasps_total`` is
     the length of the list afterwards. Replaying the stream from its start rebuilds the list.
+
+    Every write names the run (``run_id``); once the job's record is gone or belongs to another
+    run, nothing more is written, `superseded` turns True and ``should_stop`` says stop.
     """
 
-    def __init__(self, r: Redis, job_id: str, ttl_s: int) -> None:
+    def __init__(self, r: Redis, job_id: str, run_id: str | None, ttl_s: int) -> None:
         self.r = r
         self.job_id = job_id
+        self.run_id = run_id
         self.ttl_s = ttl_s
+        self.superseded = False
         self._sent: list[Any] = []
         self._stage: str | None = None
         self._last_send = 0.0
@@ -50,7 +57,7 @@ class Reporter:
 
     def flush(self) -> None:
         """Send the latest unsent progress, if any."""
-        if self._pending is None:
+        if self._pending is None or self.superseded:
             return
         stage, fraction, grasps = self._pending
         self._pending = None
@@ -60,18 +67,29 @@ class Reporter:
         self._stage = stage
         self._last_send = time.monotonic()
         fraction = min(1.0, max(0.0, fraction))
-        pipe = self.r.pipeline(transaction=False)
-        pipe.hset(state.record_key(self.job_id),
-                  mapping={"stage": stage, "progress": fraction, "grasps_so_far": len(grasps)})
-        pipe.execute()
-        state.emit(self.r, self.job_id, "progress", {
+        fields = {"stage": stage, "progress": fraction, "grasps_so_far": len(grasps)}
+        if state.set_fields(self.r, self.job_id, self.run_id, self.ttl_s, fields) is None:
+            self._supersede()
+            return
+        state.emit(self.r, self.job_id, self.run_id, self.ttl_s, "progress", {
             "stage": stage, "progress": fraction, "grasps": changed,
             "grasps_offset": offset, "grasps_total": len(grasps),
         })
 
     def should_stop(self) -> bool:
-        """Whether the job was canceled (asks Redis at most every `POLL_INTERVAL_S`)."""
+        """Whether the job was canceled or its run superseded (asks Redis at most every
+        `POLL_INTERVAL_S`)."""
         if not self._stop and time.monotonic() - self._last_poll >= POLL_INTERVAL_S:
             self._last_poll = time.monotonic()
-            self._stop = state.cancel_requested(self.r, self.job_id)
+            canceled, current = state.poll(self.r, self.job_id, self.run_id)
+            self._stop = canceled
+            if not current:
+                self._supersede()
         return self._stop
+
+    def _supersede(self) -> None:
+        if not self.superseded:
+            log.warning("job %s: run %s is no longer the job's current run (now: %s); dropping its "
+                        "progress and stopping", self.job_id, self.run_id,
+                        state.current_run(self.r, self.job_id) or "no record")
+        self.superseded = self._stop = True

@@ -4,7 +4,7 @@ Three keys per job (``{p}`` = ``taskgrasp:job:{job_id}``):
 
 ``{p}`` (hash)
     The status record: ``status``, ``stage``, ``progress``, timestamps, ``error`` (problem JSON),
-    ``mesh_id``, ``grasps_so_far`` (count), ``attempt``.
+    ``mesh_id``, ``grasps_so_far`` (count), ``attempt``, ``run_id``.
 ``{p}:events`` (stream)
     Every event the SSE route sends, in order: fields ``event`` (``status``, ``progress``,
     ``result``, ``error``) and ``data`` (JSON). Stream entry ids are the SSE event ids, so a
@@ -12,13 +12,27 @@ Three keys per job (``{p}`` = ``taskgrasp:job:{job_id}``):
     entry carries no data: the route reads the PlanResult from the store.
 ``{p}:cancel`` (string)
     Set by ``DELETE /v1/jobs/{id}``; the worker's ``should_stop`` polls it.
+``{p}:submit`` (string)
+    The job's lock (`job_lock`): held by a submission while it replaces the record, and by a
+    worker while it writes a run's final status and result.
+
+**Runs.** Every submission (`create`) starts a run with a fresh ``run_id``, stored in the record
+and given to the RQ job. A failed or canceled job is run again under the same job id, so an old
+run may still be finishing while a new one exists: every write a worker makes (`update`,
+`finish`, `emit`, `set_fields`) names its run and is dropped, atomically in Redis (a Lua script),
+unless the record exists and still belongs to that run. A record that vanished (Redis lost its
+data) belongs to no run: its worker stops.
 
 Only redis-py here, no core imports: the API imports this module cheaply.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import secrets
+import time
+from collections.abc import Iterator
 from datetime import UTC, datetime
 from typing import Any
 
@@ -29,6 +43,38 @@ STATUSES = ("queued", "running", "succeeded", "failed", "canceled")
 TERMINAL = frozenset({"succeeded", "failed", "canceled"})
 #: Stream entries kept per job; a job emits ≤ ~10 progress events/s, so this is hours.
 STREAM_MAXLEN = 100_000
+#: Seconds a job lock lives at most (a holder that died frees it after this long).
+LOCK_TTL_S = 10
+
+#: Set fields of the record only while it exists and belongs to the run; return it, else nil.
+#: KEYS: record. ARGV: run id, ttl s, "1" = only while not finished, field to add 1 to (or ""),
+#: then field / value pairs.
+_SET_IF_RUN = """
+if redis.call('EXISTS', KEYS[1]) == 0 then return false end
+if (redis.call('HGET', KEYS[1], 'run_id') or '') ~= ARGV[1] then return false end
+if ARGV[3] == '1' then
+  local s = redis.call('HGET', KEYS[1], 'status')
+  if s == 'succeeded' or s == 'failed' or s == 'canceled' then return false end
+end
+if ARGV[4] ~= '' then redis.call('HINCRBY', KEYS[1], ARGV[4], 1) end
+for i = 5, #ARGV, 2 do redis.call('HSET', KEYS[1], ARGV[i], ARGV[i + 1]) end
+redis.call('EXPIRE', KEYS[1], ARGV[2])
+return redis.call('HGETALL', KEYS[1])
+"""
+#: Append an event only while the record belongs to the run; return the entry id, else nil.
+#: KEYS: record, stream. ARGV: run id, ttl s, max length, event, data.
+_EMIT_IF_RUN = """
+if redis.call('EXISTS', KEYS[1]) == 0 then return false end
+if (redis.call('HGET', KEYS[1], 'run_id') or '') ~= ARGV[1] then return false end
+local id = redis.call('XADD', KEYS[2], 'MAXLEN', '~', ARGV[3], '*', 'event', ARGV[4], 'data', ARGV[5])
+redis.call('EXPIRE', KEYS[2], ARGV[2])
+return id
+"""
+#: Delete the lock only if it still holds our token.
+_UNLOCK = """
+if redis.call('GET', KEYS[1]) == ARGV[1] then return redis.call('DEL', KEYS[1]) end
+return 0
+"""
 
 
 def now_iso() -> str:
@@ -51,6 +97,41 @@ def cancel_key(job_id: str) -> str:
     return f"taskgrasp:job:{job_id}:cancel"
 
 
+def lock_key(job_id: str) -> str:
+    """Key of the job's lock (`job_lock`)."""
+    return f"taskgrasp:job:{job_id}:submit"
+
+
+def new_run_id() -> str:
+    """A fresh run id (16 hex)."""
+    return secrets.token_hex(8)
+
+
+@contextlib.contextmanager
+def job_lock(r: Redis, job_id: str, wait_s: float = LOCK_TTL_S) -> Iterator[bool]:
+    """Hold the job's lock for the block; yields False if it stayed taken for ``wait_s`` seconds.
+
+    A submission holds it while it replaces the record; a worker while it checks that its run is
+    current and writes the run's final status and result. So a resubmission never slips between
+    a worker's check and its writes. Not re-entrant.
+    """
+    key, token = lock_key(job_id), secrets.token_hex(8)
+    deadline = time.monotonic() + wait_s
+    while not (locked := bool(r.set(key, token, nx=True, ex=LOCK_TTL_S))) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    try:
+        yield locked
+    finally:
+        if locked:
+            r.register_script(_UNLOCK)(keys=[key], args=[token])
+
+
+def _text(value: bytes | str | None) -> str:
+    if value is None:
+        return ""
+    return value.decode() if isinstance(value, bytes) else value
+
+
 def _decode(raw: dict[bytes | str, bytes | str]) -> dict[str, str]:
     return {
         (k.decode() if isinstance(k, bytes) else k): (v.decode() if isinstance(v, bytes) else v)
@@ -65,7 +146,7 @@ def status_body(job_id: str, fields: dict[str, str]) -> dict[str, Any]:
     -------
     dict
         ``id, status, stage, progress, created_at, started_at, ended_at, error, mesh_id,
-        grasps_so_far`` (plus ``attempt``).
+        grasps_so_far, attempt, run_id``.
     """
     error = fields.get("error") or ""
     return {
@@ -80,6 +161,7 @@ def status_body(job_id: str, fields: dict[str, str]) -> dict[str, Any]:
         "mesh_id": fields.get("mesh_id") or None,
         "grasps_so_far": int(fields.get("grasps_so_far") or 0),
         "attempt": int(fields.get("attempt") or 0),
+        "run_id": fields.get("run_id") or None,
     }
 
 
@@ -89,41 +171,98 @@ def read_status(r: Redis, job_id: str) -> dict[str, Any] | None:
     return status_body(job_id, _decode(raw)) if raw else None
 
 
-def emit(r: Redis, job_id: str, event: str, data: Any) -> str:
-    """Append one event to the job's stream; return its id."""
-    payload = "" if data is None else json.dumps(data, separators=(",", ":"), allow_nan=False)
-    entry = r.xadd(events_key(job_id), {"event": event, "data": payload},
-                   maxlen=STREAM_MAXLEN, approximate=True)
-    return entry.decode() if isinstance(entry, bytes) else entry
-
-
 def _field(value: Any) -> str:
     if value is None:
         return ""
     return json.dumps(value) if isinstance(value, dict) else str(value)
 
 
-def update(r: Redis, job_id: str, ttl_s: int, **fields: Any) -> dict[str, Any]:
-    """Set fields of the status record, emit a ``status`` event with the new body, return it."""
-    mapping = {k: _field(v) for k, v in fields.items()}
-    key = record_key(job_id)
-    pipe = r.pipeline()
-    pipe.hset(key, mapping=mapping)
-    pipe.expire(key, ttl_s)
-    pipe.hgetall(key)
-    body = status_body(job_id, _decode(pipe.execute()[-1]))
-    emit(r, job_id, "status", body)
-    r.expire(events_key(job_id), ttl_s)
+def _payload(data: Any) -> str:
+    return "" if data is None else json.dumps(data, separators=(",", ":"), allow_nan=False)
+
+
+def _pairs(flat: list[bytes | str]) -> dict[str, str]:
+    return _decode(dict(zip(flat[::2], flat[1::2], strict=True)))
+
+
+def set_fields(r: Redis, job_id: str, run_id: str | None, ttl_s: int, fields: dict[str, Any], *,
+               unfinished: bool = False, increment: str | None = None) -> dict[str, str] | None:
+    """Set fields of the status record if it belongs to run ``run_id``; return the record, else None.
+
+    Parameters
+    ----------
+    run_id : str or None
+        The writer's run; None or "" matches a record without one (jobs queued before run ids).
+    unfinished : bool
+        Also require the record's status not to be terminal.
+    increment : str, optional
+        A numeric field to add 1 to in the same step (``attempt``).
+    """
+    args: list[Any] = [run_id or "", ttl_s, "1" if unfinished else "", increment or ""]
+    for k, v in fields.items():
+        args += [k, _field(v)]
+    flat = r.register_script(_SET_IF_RUN)(keys=[record_key(job_id)], args=args)
+    return _pairs(flat) if flat else None
+
+
+def emit(r: Redis, job_id: str, run_id: str | None, ttl_s: int, event: str, data: Any) -> str | None:
+    """Append one event to the job's stream if the record belongs to ``run_id``; its id, else None."""
+    entry = r.register_script(_EMIT_IF_RUN)(
+        keys=[record_key(job_id), events_key(job_id)],
+        args=[run_id or "", ttl_s, STREAM_MAXLEN, event, _payload(data)],
+    )
+    return _text(entry) or None
+
+
+def update(r: Redis, job_id: str, run_id: str | None, ttl_s: int, *, unfinished: bool = False,
+           increment: str | None = None, **fields: Any) -> dict[str, Any] | None:
+    """Set fields of run ``run_id``'s record and emit a ``status`` event with the new body.
+
+    Returns
+    -------
+    dict or None
+        The new status body; None when the record is gone or belongs to another run (nothing
+        was written).
+    """
+    record = set_fields(r, job_id, run_id, ttl_s, fields, unfinished=unfinished, increment=increment)
+    if record is None:
+        return None
+    body = status_body(job_id, record)
+    emit(r, job_id, run_id, ttl_s, "status", body)
     return body
 
 
+def is_current(r: Redis, job_id: str, run_id: str | None) -> bool:
+    """Whether the job's record exists and belongs to run ``run_id``."""
+    return poll(r, job_id, run_id)[1]
+
+
+def current_run(r: Redis, job_id: str) -> str | None:
+    """The run id the job's record names (None: no record, or a record without one)."""
+    return _text(r.hget(record_key(job_id), "run_id")) or None
+
+
 def create(r: Redis, job_id: str, mesh_id: str, ttl_s: int) -> dict[str, Any]:
-    """Start a fresh record for a (re)submitted job: forget earlier attempts, status queued."""
-    r.delete(record_key(job_id), events_key(job_id), cancel_key(job_id))
-    return update(
-        r, job_id, ttl_s, status="queued", stage="queued", progress=0.0, created_at=now_iso(),
-        started_at=None, ended_at=None, error=None, mesh_id=mesh_id, grasps_so_far=0, attempt=0,
-    )
+    """Start a fresh record for a (re)submitted job under a new run id: status queued.
+
+    One transaction drops the earlier record, events and cancel flag and writes the new record
+    and its first ``status`` event, so an old run's writes land before it (and are dropped with
+    the old record) or after it (and are refused: wrong run).
+    """
+    fields = {"status": "queued", "stage": "queued", "progress": 0.0, "created_at": now_iso(),
+              "started_at": None, "ended_at": None, "error": None, "mesh_id": mesh_id,
+              "grasps_so_far": 0, "attempt": 0, "run_id": new_run_id()}
+    mapping = {k: _field(v) for k, v in fields.items()}
+    body = status_body(job_id, mapping)
+    pipe = r.pipeline(transaction=True)
+    pipe.delete(record_key(job_id), events_key(job_id), cancel_key(job_id))
+    pipe.hset(record_key(job_id), mapping=mapping)
+    pipe.expire(record_key(job_id), ttl_s)
+    pipe.xadd(events_key(job_id), {"event": "status", "data": _payload(body)},
+              maxlen=STREAM_MAXLEN, approximate=True)
+    pipe.expire(events_key(job_id), ttl_s)
+    pipe.execute()
+    return body
 
 
 def request_cancel(r: Redis, job_id: str, ttl_s: int) -> None:
@@ -136,42 +275,60 @@ def cancel_requested(r: Redis, job_id: str) -> bool:
     return bool(r.exists(cancel_key(job_id)))
 
 
+def poll(r: Redis, job_id: str, run_id: str | None) -> tuple[bool, bool]:
+    """``(cancel requested, run still current)`` in one round trip."""
+    pipe = r.pipeline(transaction=False)
+    pipe.exists(cancel_key(job_id))
+    pipe.exists(record_key(job_id))
+    pipe.hget(record_key(job_id), "run_id")
+    cancel, exists, current = pipe.execute()
+    return bool(cancel), bool(exists) and _text(current) == (run_id or "")
+
+
 def finish(
-    r: Redis, job_id: str, status: str, ttl_s: int, error: dict[str, Any] | None = None
-) -> dict[str, Any]:
-    """Mark the job ended: status event, then the terminal ``result`` / ``error`` event."""
+    r: Redis, job_id: str, run_id: str | None, status: str, ttl_s: int, error: dict[str, Any] | None = None
+) -> dict[str, Any] | None:
+    """Mark run ``run_id`` ended: status event, then the terminal ``result`` / ``error`` event.
+
+    Returns the final body, or None when the record is gone or belongs to another run.
+    """
     assert status in TERMINAL, status
     fields: dict[str, Any] = {"status": status, "ended_at": now_iso(), "error": error}
     if status == "succeeded":
         fields.update(progress=1.0, stage="done")
-    body = update(r, job_id, ttl_s, **fields)
+    body = update(r, job_id, run_id, ttl_s, **fields)
+    if body is None:
+        return None
     if status == "succeeded":
-        emit(r, job_id, "result", None)
+        emit(r, job_id, run_id, ttl_s, "result", None)
     elif status == "failed":
-        emit(r, job_id, "error", error)
+        emit(r, job_id, run_id, ttl_s, "error", error)
     return body
 
 
 def cancel_if_queued(r: Redis, job_id: str, ttl_s: int) -> dict[str, Any] | None:
     """Mark a job canceled if (and only if) it is still queued; return the new body, else None.
 
-    A WATCH transaction, so a worker that starts the job at the same moment wins cleanly (it
-    then sees the cancel flag and stops itself).
+    A WATCH transaction writes the status and its event together, so a worker that starts the
+    job at the same moment wins cleanly (it then sees the cancel flag and stops itself), and a
+    resubmission right after cannot receive this run's ``canceled`` event.
     """
     key = record_key(job_id)
     with r.pipeline() as pipe:
         try:
             pipe.watch(key)
-            status = pipe.hget(key, "status")
-            if status not in (b"queued", "queued"):
+            fields = _decode(pipe.hgetall(key))
+            if fields.get("status") != "queued":
                 return None
+            change = {"status": "canceled", "ended_at": now_iso(), "stage": "canceled"}
+            body = status_body(job_id, {**fields, **change})
             pipe.multi()
-            pipe.hset(key, mapping={"status": "canceled", "ended_at": now_iso(), "stage": "canceled"})
+            pipe.hset(key, mapping=change)
+            pipe.expire(key, ttl_s)
+            pipe.xadd(events_key(job_id), {"event": "status", "data": _payload(body)},
+                      maxlen=STREAM_MAXLEN, approximate=True)
+            pipe.expire(events_key(job_id), ttl_s)
             pipe.execute()
         except WatchError:
             return None
-    body = read_status(r, job_id)
-    emit(r, job_id, "status", body)
-    r.expire(events_key(job_id), ttl_s)
-    r.expire(key, ttl_s)
     return body

@@ -7,7 +7,8 @@ Layout under ``settings.store_dir`` (a shared volume in compose)::
     meshes/{mesh_id}/info.json        the mesh info body of the API
     meshes/{mesh_id}/geometry.json    compact canonical geometry for the UI
     results/{job_id}.json             PlanResult of a succeeded job
-    jobs/{job_id}.json                final job status record (outlives Redis TTLs)
+    jobs/{job_id}.json                job status record: the run's first one at submission, then
+                                      its final one (outlives Redis TTLs and Redis losing its data)
 
 Ids are 64-hex sha256 digests and are checked before they reach a path. Files are written to a
 temporary name and renamed, so readers never see half a file and concurrent writers of the same
@@ -181,11 +182,11 @@ class Store:
         return self.root / "jobs" / f"{check_id(job_id)}.json"
 
     def put_record(self, job_id: str, record: dict[str, Any]) -> None:
-        """Persist a finished job's status record."""
+        """Persist a job's status record (at submission, and once finished)."""
         _atomic_write(self.record_path(job_id), _dumps(record))
 
     def read_record(self, job_id: str) -> dict[str, Any] | None:
-        """A finished job's persisted status record, or None."""
+        """A job's persisted status record (unfinished: as submitted), or None."""
         try:
             return json.loads(self.record_path(job_id).read_bytes())
         except (FileNotFoundError, UnknownIdError):
