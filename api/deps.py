@@ -9,6 +9,8 @@ from typing import Annotated
 import redis
 import redis.asyncio
 from fastapi import Depends, Request
+from redis.asyncio.retry import Retry
+from redis.backoff import ExponentialBackoff
 from rq import Queue
 from rq.serializers import JSONSerializer
 
@@ -19,6 +21,10 @@ from worker.store import Store
 #: Redis socket timeouts, s: a down Redis must give a quick 503, never a hang.
 REDIS_CONNECT_TIMEOUT_S = 2.0
 REDIS_SOCKET_TIMEOUT_S = 5.0
+#: Retries of a command of the asyncio client whose connection dropped: after a Redis restart
+#: each pooled connection fails its first command ("Connection closed by server"), which would
+#: end the next SSE stream empty.
+AREDIS_RETRIES = 1
 
 
 class Services:
@@ -55,8 +61,10 @@ class Services:
         """Asyncio client for the SSE streams (blocking XREAD without holding a thread)."""
         # The read timeout must outlast the longest blocking XREAD of an SSE stream.
         read_timeout = self.settings.sse_keepalive_s + REDIS_SOCKET_TIMEOUT_S
+        retry = Retry(ExponentialBackoff(cap=0.5, base=0.05), AREDIS_RETRIES)
         return redis.asyncio.Redis.from_url(self._need_url(), socket_connect_timeout=REDIS_CONNECT_TIMEOUT_S,
-                                            socket_timeout=read_timeout, health_check_interval=30)
+                                            socket_timeout=read_timeout, health_check_interval=30,
+                                            retry=retry, retry_on_error=[redis.exceptions.ConnectionError])
 
     @cached_property
     def queue(self) -> Queue:

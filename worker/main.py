@@ -33,16 +33,27 @@ REDIS_RECONNECT_MAX_S = 5.0
 
 
 def _worker_class():
-    """RQ's Worker with a short abandoned-job margin, tolerant of fakeredis's ``CLIENT INFO``.
+    """RQ's Worker with a short abandoned-job margin, tolerant of fakeredis's ``CLIENT INFO``,
+    that registers itself again when Redis lost its data.
 
     A job whose worker and work horse die is retried once its heartbeat expires: after at most
     ``job_monitoring_interval_s + HEARTBEAT_GRACE_S + maintenance_interval_s`` (30 s by default).
+
+    RQ registers a worker once, at its start (its hash ``rq:worker:{name}``, and its key in the
+    sets ``rq:workers`` and ``rq:workers:{queue}`` that ``Worker.count`` and ``/readyz`` read);
+    its heartbeat only refreshes that hash. After Redis restarted empty, failed over to an empty
+    replica or was flushed, the worker would work on but count as absent forever. So every
+    heartbeat first checks the registration and, if any part is gone, registers again (RQ's own
+    ``register_birth``): within one heartbeat period, ``max(1, worker_ttl_s - 15)`` s idle and
+    ``job_monitoring_interval_s`` while a job runs.
     """
-    from rq import Worker
+    from rq import Worker, worker_registration
     from rq.exceptions import StopRequested
 
     class TaskgraspWorker(Worker):
         stop_signal_received = False
+        #: Set once the worker registered its death: never register again after it.
+        death_registered = False
 
         #: Longest pause between reconnection attempts while Redis is down, s (RQ's default: 60):
         #: a worker resumes within this long once Redis is back.
@@ -60,6 +71,39 @@ def _worker_class():
                 super().request_stop(signum, frame)
             except RedisError as err:  # Redis gone: RQ cannot record the shutdown; stop all the same
                 raise StopRequested from err
+
+        def heartbeat(self, timeout=None, pipeline=None) -> None:
+            if pipeline is None:
+                self.ensure_registered()
+            super().heartbeat(timeout, pipeline)
+
+        def maintain_heartbeats(self, *args, **kwargs) -> None:
+            """While a job runs (arguments: RQ 2 ``job``; RQ 3 ``job, execution``)."""
+            self.ensure_registered()
+            super().maintain_heartbeats(*args, **kwargs)
+
+        def register_death(self) -> None:
+            self.death_registered = True
+            super().register_death()
+
+        def ensure_registered(self) -> bool:
+            """Register the worker again if Redis lost its hash or set entries; True if it did."""
+            if self.birth_date is None or self.death_registered:
+                return False
+            sets = [self.redis_workers_keys] + [worker_registration.WORKERS_BY_QUEUE_KEY % q
+                                                 for q in self.queue_names()]
+            pipe = self.connection.pipeline(transaction=False)
+            pipe.hexists(self.key, "birth")
+            for key in sets:
+                pipe.sismember(key, self.key)
+            if all(pipe.execute()):
+                return False
+            log.warning("worker %s: its registration is gone from Redis (restarted empty, failed "
+                        "over or flushed?): registering again", self.name)
+            self.connection.delete(self.key)  # a bare heartbeat hash, which register_birth refuses
+            self.register_birth()
+            self.set_state(self.get_state())
+            return True
 
         def _set_ip_address(self, connection) -> None:
             try:
