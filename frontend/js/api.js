@@ -77,8 +77,8 @@ function askForKey(rejected) {
   return keyPrompt;
 }
 
-async function send(method, path, { json, form, signal }) {
-  const init = { method, headers: { Accept: "application/json, application/problem+json" }, signal };
+async function send(method, path, { json, form, signal, accept }) {
+  const init = { method, headers: { Accept: accept || "application/json, application/problem+json" }, signal };
   const key = apiKey();
   if (key) init.headers["X-API-Key"] = key;
   if (json !== undefined) {
@@ -94,8 +94,11 @@ async function send(method, path, { json, form, signal }) {
   }
 }
 
-/** fetch() that resolves to parsed JSON or throws ApiError; on a 401 it asks for the key once. */
-export async function request(method, path, opts = {}) {
+/**
+ * fetch() that resolves to the ok Response or throws ApiError; on a 401 it asks for the key once.
+ * `opts`: {json, form, signal, accept} (accept: the Accept header, default JSON).
+ */
+export async function fetchOk(method, path, opts = {}) {
   let { resp, key } = await send(method, path, opts);
   if (resp.status === 401) {
     // Another request may have got the key meanwhile; else ask (once, shared).
@@ -112,6 +115,12 @@ export async function request(method, path, opts = {}) {
     }
     throw new ApiError(problem);
   }
+  return resp;
+}
+
+/** fetch() that resolves to parsed JSON or throws ApiError (see fetchOk). */
+export async function request(method, path, opts = {}) {
+  const resp = await fetchOk(method, path, opts);
   if (resp.status === 204) return null;
   const body = await resp.json();
   return { body, status: resp.status, location: resp.headers.get("Location") };

@@ -7,6 +7,7 @@ import { StayOutBrush } from "./paint.js";
 import { WrenchEditor } from "./wrench.js";
 import { GraspLayer, qualityCss } from "./grasps.js";
 import { drawHistogram } from "./histogram.js";
+import { initExportMenu, setExportEnabled } from "./exports.js";
 import {
   GRIPPER_FIELDS, OBJECT_DEFAULTS, ROBUSTNESS_FIELDS, SAMPLING_FIELDS,
   applySchemaDefaults, numberFields, vectorField,
@@ -665,6 +666,7 @@ function clearResults() {
   partial = [];
   grasps.setGrasps([]);
   $("download-result").disabled = true;
+  setExportEnabled(false);
   $("result-summary").textContent = "";
   selectGrasp(null);
   updateResultViews();
@@ -692,6 +694,7 @@ function showResult(result) {
   grasps.tcpDepth = typeof result.tcp_depth === "number" ? result.tcp_depth : null;
   showGrasps(result.grasps || [], true);
   $("download-result").disabled = false;
+  setExportEnabled(true);
   const st = result.stats || {};
   const secs = typeof st.total_seconds === "number" ? `${st.total_seconds.toFixed(1)} s` : "";
   const parts = [`${(result.grasps || []).length} grasps`, secs];
@@ -757,6 +760,9 @@ async function init() {
   setStatus("idle");
   const [openapi, presets, examples] = await Promise.allSettled([api.openapi(), api.grippers(), api.examples()]);
   if (openapi.status === "fulfilled") applySchemaDefaults(openapi.value);
+  initExportMenu(openapi.status === "fulfilled" ? openapi.value : {}, {
+    jobId: () => (state.result && state.job ? state.job.id : null), baseName, onError: showError,
+  });
   sampling = numberFields($("sampling-fields"), "sampling", SAMPLING_FIELDS, () => {});
   robustness = numberFields($("robustness-fields"), "robustness", ROBUSTNESS_FIELDS, () => {});
   resetSettings();
