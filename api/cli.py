@@ -64,9 +64,12 @@ def _subdivide(mesh, max_edge_mm: float):  # trimesh.Trimesh -> trimesh.Trimesh
     try:
         fine = subdivide_to_max_edge(mesh, max_edge_mm / 1000)
     except SubdivisionLimitError as err:
+        same = ""
+        if err.fits_faces == len(mesh.faces):
+            same = ": the mesh unchanged, any finer subdivision exceeds the limit"
         raise MeshError(f"--max-edge-mm {max_edge_mm:g} would subdivide the mesh's {len(mesh.faces)} faces "
                         f"into more than {err.limit} (TASKGRASP_MAX_FACES); --max-edge-mm "
-                        f"{err.fits * 1000:.2g} fits ({err.fits_faces} faces)") from None
+                        f"{err.fits * 1000:.2g} fits ({err.fits_faces} faces{same})") from None
     log.info("subdivided %d faces into %d (--max-edge-mm %g, mesh id %s): stay_out_faces index these",
              len(mesh.faces), len(fine.faces), max_edge_mm, mesh_id(fine))
     return fine

@@ -142,9 +142,12 @@ def subdivided(mesh: Any, max_edge_mm: float | None, settings: Settings) -> tupl
         fine = subdivide_to_max_edge(mesh, max_edge_mm / 1000, max_faces=settings.max_faces)
     except SubdivisionLimitError as err:
         fits = float(f"{err.fits * 1000:.2g}")
+        same = ""
+        if err.fits_faces == len(mesh.faces):
+            same = ": the mesh unchanged, any finer subdivision exceeds the limit"
         detail = (f"max_edge_mm={max_edge_mm:g} would subdivide the mesh's {len(mesh.faces)} faces into "
                   f"more than {err.limit} (TASKGRASP_MAX_FACES); max_edge_mm={fits:g} fits "
-                  f"({err.fits_faces} faces)")
+                  f"({err.fits_faces} faces{same})")
         raise ApiError(422, detail, title="Validation failed", kind="validation", suggested_max_edge_mm=fits,
                        errors=[field_error(["body", "max_edge_mm"], detail)]) from err
     if fine is mesh:

@@ -89,4 +89,9 @@ def test_plan_with_max_edge_subdivides_the_mesh_as_the_upload_option_does(tmp_pa
                           capture_output=True, text=True, timeout=300,
                           env={**os.environ, "TASKGRASP_MAX_FACES": "20000"})
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert "more than 20000 (TASKGRASP_MAX_FACES); --max-edge-mm 2.7 fits" in proc.stderr, proc.stderr
+    assert "more than 20000 (TASKGRASP_MAX_FACES); --max-edge-mm 2.7 fits (18312 faces)" in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "api.cli", "plan", str(mesh), "--max-edge-mm", "5"],
+                          capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "TASKGRASP_MAX_FACES": "45"})  # one cut edge makes 46
+    assert proc.returncode == 2
+    assert "(44 faces: the mesh unchanged, any finer subdivision exceeds the limit)" in proc.stderr

@@ -112,6 +112,14 @@ def test_a_subdivision_over_the_face_limit_names_a_max_edge_that_fits():
     assert f"{err.fits * 1000:g} mm fits" in str(err) and "20000 faces" in str(err)
 
 
+def test_when_every_subdivision_is_over_the_limit_the_mesh_as_it_is_is_what_fits():
+    sphere = load_mesh(trimesh.creation.icosphere(subdivisions=2, radius=0.04))
+    longest = float(longest_edges(sphere).max())
+    with pytest.raises(SubdivisionLimitError) as caught:
+        subdivide_to_max_edge(sphere, 0.9 * longest, max_faces=321)  # one cut edge makes 322
+    assert caught.value.fits >= longest and caught.value.fits_faces == len(sphere.faces) == 320
+
+
 @pytest.mark.parametrize("bad", [0.0, -0.001, float("nan"), float("inf")])
 def test_a_max_edge_that_is_not_a_positive_length_is_refused(bad):
     with pytest.raises(MeshError, match="positive finite"):
