@@ -1,0 +1,53 @@
+"""CSV export: one row per grasp, best first, for spreadsheets.
+
+Columns: ``rank, quality, quality_ci_low, quality_ci_high, width, frame_id``; the TCP pose
+``tcp_x … tcp_qw`` and the base link pose ``base_x … base_qw`` (position m, quaternion x y z w) in
+``frame_id``; ``approach_*`` (TCP +Z), ``closing_*`` (TCP +X, jaw 1 → jaw 2); the contacts
+``contact1_*``, ``contact2_*``; the failure counts; one ``joint:<name>`` column per finger joint.
+Numbers are written with Python's shortest round-trip repr, so they read back exactly.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+
+from core.export.options import ExportOptions, select
+from core.frames import matrix_quaternion
+from core.schemas import PlanResult
+
+_XYZ = ("x", "y", "z")
+_POSE = (*_XYZ, "qx", "qy", "qz", "qw")
+_FAILURES = ("collision", "stay_out", "wrench", "no_contact")
+
+
+def header(joint_names: list[str]) -> list[str]:
+    """The column names for a gripper with these finger joints."""
+    return [
+        "rank", "quality", "quality_ci_low", "quality_ci_high", "width", "frame_id",
+        *(f"tcp_{c}" for c in _POSE), *(f"base_{c}" for c in _POSE),
+        *(f"approach_{c}" for c in _XYZ), *(f"closing_{c}" for c in _XYZ),
+        *(f"contact1_{c}" for c in _XYZ), *(f"contact2_{c}" for c in _XYZ),
+        *(f"failures_{f}" for f in _FAILURES), *(f"joint:{n}" for n in joint_names),
+    ]
+
+
+def write_csv(result: PlanResult, options: ExportOptions) -> bytes:
+    """The CSV table (see the module docstring), UTF-8, ``\\r\\n`` line ends (RFC 4180)."""
+    sel = select(result, options)
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\r\n")
+    writer.writerow(header(sel.frames.joint_names))
+    for i, g in enumerate(sel.grasps):
+        tcp, base = sel.tcp[i], sel.base[i]
+        poses = [*tcp[:3, 3], *matrix_quaternion(tcp[:3, :3]), *base[:3, 3], *matrix_quaternion(base[:3, :3]),
+                 *tcp[:3, 2], *tcp[:3, 0], *sel.contacts[i, 0], *sel.contacts[i, 1]]
+        writer.writerow([
+            str(i), *map(_number, (g.quality, *g.quality_ci, g.width)), sel.frame_id, *map(_number, poses),
+            *(str(getattr(g.failures, f)) for f in _FAILURES), *map(_number, sel.joints[i]),
+        ])
+    return out.getvalue().encode()
+
+
+def _number(value: float) -> str:
+    return repr(float(value))

@@ -1,0 +1,137 @@
+"""GraspGen / ACRONYM exports: base link poses (N, 4, 4), +Z approach, +X closing.
+
+Convention (GraspGen docs/GRIPPER_DESCRIPTION.md, ACRONYM's ``grasps/transforms``): each grasp
+is the pose of the gripper's base frame in the object (or world) frame, with the origin at the
+vendor's base link origin and the axes of our TCP frame: +Z approach, +X closing (jaw 1 → jaw 2).
+It is the TCP pose moved back to the base link along the TCP axes: ``T_tcp · [I, −Rᵀt]`` for
+T_base←tcp = (R, t) (for every preset the base is straight behind the TCP on its Z axis, so this
+is ``T_tcp · Trans(0, 0, −height)``, the height depending on the opening for the Robotiq
+linkages). The vendor's own base link axes may differ by a turn about Z (Robotiq, Franka close
+along their Y); `Grasp.base_pose` and the MoveIt export use those.
+
+Three files:
+
+- ``graspgen``: GraspGen's output YAML, the Isaac grasp format (``format: isaac_grasp``,
+  ``format_version: 1.0``; per grasp ``confidence``, ``position``, ``orientation: {w, xyz}``,
+  ``cspace_position`` and ``pregrasp_cspace_position`` joint maps), readable by GraspGen's
+  ``load_from_isaac_grasp_format`` and Isaac Sim's grasp importer.
+- ``acronym``: HDF5 in ACRONYM's layout: ``grasps/transforms``, ``grasps/qualities/taskgrasp/
+  robustness`` (and ``robustness_ci``), ``object/file``, ``object/scale`` (+ mass, com, volume,
+  friction). No ``grasps/qualities/flex/object_in_gripper``: that is a simulation verdict and
+  these grasps were not simulated.
+- ``npz``: the same arrays in a numpy ``.npz`` (no pickled objects; strings as unicode arrays).
+"""
+
+from __future__ import annotations
+
+import io
+import zipfile
+
+import numpy as np
+import yaml
+
+from core.export.options import ExportOptions, Selection, select
+from core.frames import matrix_quaternion
+from core.schemas import PlanResult
+
+CONVENTION = ("pose of the gripper base link origin with +Z approach and +X closing (jaw 1 -> jaw 2), "
+              "GraspGen/ACRONYM convention")
+
+
+def _joint_map(names: list[str], values: np.ndarray) -> dict[str, float]:
+    return {name: float(v) for name, v in zip(names, values, strict=True)}
+
+
+def write_yaml(result: PlanResult, options: ExportOptions) -> bytes:
+    """GraspGen / Isaac grasp YAML (see the module docstring), UTF-8."""
+    sel = select(result, options)
+    quats = matrix_quaternion(sel.graspgen[:, :3, :3]) if sel.grasps else np.zeros((0, 4))
+    names = sel.frames.joint_names
+    grasps = {}
+    for i, g in enumerate(sel.grasps):
+        grasps[f"grasp_{i}"] = {
+            "confidence": float(g.quality),
+            "position": sel.graspgen[i, :3, 3].tolist(),
+            "orientation": {"w": float(quats[i, 3]), "xyz": quats[i, :3].tolist()},
+            "cspace_position": _joint_map(names, sel.joints[i]),
+            "pregrasp_cspace_position": _joint_map(names, sel.open_joints),
+        }
+    data = {
+        "format": "isaac_grasp",
+        "format_version": 1.0,
+        "object_frame": sel.frame_id,
+        "gripper_frame": sel.frames.base_link,
+        "grasps": grasps,
+    }
+    header = (f"# taskgrasp {result.version}: {len(grasps)} grasps, best first; {CONVENTION}.\n"
+              f"# Gripper {result.spec.gripper.preset}, base link {sel.frames.base_link}; confidence = "
+              "robustness r; cspace_position at the contact opening, pregrasp at max_width.\n")
+    return (header + yaml.safe_dump(data, sort_keys=False, allow_unicode=True)).encode()
+
+
+def _arrays(sel: Selection, options: ExportOptions) -> dict[str, np.ndarray]:
+    """The arrays shared by the HDF5 and npz files, by ACRONYM-style path."""
+    info = sel.result.object
+    return {
+        "grasps/transforms": sel.graspgen,
+        "grasps/qualities/taskgrasp/robustness": np.array([g.quality for g in sel.grasps], float),
+        "grasps/qualities/taskgrasp/robustness_ci": np.array([g.quality_ci for g in sel.grasps],
+                                                             float).reshape(-1, 2),
+        "grasps/widths": sel.widths,
+        "grasps/tcp_transforms": sel.tcp,
+        "grasps/contacts": sel.contacts,
+        "grasps/joint_positions": sel.joints,
+        "object/scale": np.float64(options.object_scale),
+        "object/mass": np.float64(info.mass),
+        "object/com": np.array(info.center_of_mass, float),
+        "object/volume": np.float64(info.volume),
+        "object/friction": np.float64(sel.result.spec.object.friction),
+        "object/pose": options.world,
+    }
+
+
+def _strings(sel: Selection, options: ExportOptions) -> dict[str, str]:
+    return {
+        "object/file": options.object_file or "",
+        "gripper/type": sel.result.spec.gripper.preset,
+        "gripper/base_link": sel.frames.base_link,
+        "frame_id": sel.frame_id,
+        "convention": CONVENTION,
+    }
+
+
+def write_hdf5(result: PlanResult, options: ExportOptions) -> bytes:
+    """ACRONYM-layout HDF5 (see the module docstring); byte-identical for the same input."""
+    import h5py  # optional heavy import: only this format needs it
+
+    sel = select(result, options)
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w", libver=("earliest", "v110"), track_order=False) as f:
+        for path, array in _arrays(sel, options).items():
+            f.create_dataset(path, data=array, track_times=False)
+        for path, text in _strings(sel, options).items():
+            if "/" in path:
+                f.create_dataset(path, data=text, track_times=False)
+            else:
+                f.attrs[path] = text
+        f.create_dataset("gripper/joint_names", data=np.array(sel.frames.joint_names, dtype=object),
+                         dtype=h5py.string_dtype(), track_times=False)
+        f.attrs["taskgrasp_version"] = result.version
+    return buffer.getvalue()
+
+
+def write_npz(result: PlanResult, options: ExportOptions) -> bytes:
+    """numpy ``.npz`` of the same arrays, keys with ``/`` replaced by ``_`` (``grasps_transforms``,
+    ...); written with fixed zip timestamps, so byte-identical for the same input."""
+    sel = select(result, options)
+    arrays = {path.replace("/", "_"): np.asarray(a) for path, a in _arrays(sel, options).items()}
+    arrays.update({path.replace("/", "_"): np.array(text) for path, text in _strings(sel, options).items()})
+    arrays["gripper_joint_names"] = np.array(sel.frames.joint_names, dtype=str)
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for key, array in arrays.items():
+            entry = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            entry.compress_type = zipfile.ZIP_DEFLATED
+            with archive.open(entry, "w") as out:
+                np.lib.format.write_array(out, array, allow_pickle=False)
+    return buffer.getvalue()
