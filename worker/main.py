@@ -48,7 +48,11 @@ def _worker_class():
     ``job_monitoring_interval_s`` while a job runs.
     """
     from rq import Worker, worker_registration
-    from rq.exceptions import StopRequested
+
+    try:
+        from rq.exceptions import StopRequested
+    except ImportError:  # RQ < 2.1 (pyproject allows 2.0)
+        from rq.worker import StopRequested
 
     class TaskgraspWorker(Worker):
         stop_signal_received = False
