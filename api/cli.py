@@ -22,6 +22,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from core.schemas import TaskSpec
 
     try:
+        options = _export_options(args)
+    except (ValueError, ValidationError) as err:
+        log.error("invalid export option: %s", err)
+        return 2
+    try:
         spec = TaskSpec.model_validate(json.loads(Path(args.task).read_text()) if args.task else {})
         mesh = load_mesh(args.mesh, units=args.units)
         if args.max_edge_mm is not None:
@@ -47,12 +52,55 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             return 2
     for warning in result.warnings:
         log.warning("%s", warning)
+    if options is not None:
+        return _write_export(result, args, options)
     text = result.model_dump_json(indent=2)
     if args.out:
         Path(args.out).write_text(text)
         log.info("wrote %d grasps to %s", len(result.grasps), args.out)
     else:
         sys.stdout.write(text + "\n")
+    return 0
+
+
+#: Export media types that are not text (never written to stdout).
+BINARY_MEDIA_TYPES = ("application/x-hdf5", "application/x-npz")
+
+
+#: `plan` flags that are export options, by ExportOptions field.
+_EXPORT_FLAGS = {"frame_id": "--frame-id", "object_pose": "--object-pose", "top": "--top",
+                 "min_quality": "--min-quality"}
+
+
+def _export_options(args: argparse.Namespace):  # -> core.export.ExportOptions | None
+    """The ExportOptions of ``--format`` (None for the PlanResult JSON); ValueError /
+    ValidationError for a bad option."""
+    from core.export import FORMATS, ExportOptions, parse_pose
+    from core.mesh import UNITS
+
+    given = {field: getattr(args, field) for field in _EXPORT_FLAGS if getattr(args, field) is not None}
+    if args.format == "json":
+        if given:
+            flags = ", ".join(_EXPORT_FLAGS[f] for f in given)
+            raise ValueError(f"{flags}: only with a --format other than json")
+        return None
+    if args.out is None and FORMATS[args.format].media_type in BINARY_MEDIA_TYPES:
+        raise ValueError(f"--format {args.format} is binary: give --out FILE")
+    if "object_pose" in given:
+        given["object_pose"] = parse_pose(given["object_pose"])
+    return ExportOptions(**given, object_file=Path(args.mesh).name, object_scale=UNITS[args.units])
+
+
+def _write_export(result, args: argparse.Namespace, options) -> int:
+    """Write ``result`` in ``args.format`` to ``--out`` or stdout."""
+    from core.export import export
+
+    data = export(result, args.format, options)
+    if args.out:
+        Path(args.out).write_bytes(data)
+        log.info("wrote the %s export to %s", args.format, args.out)
+    else:
+        sys.stdout.write(data.decode())
     return 0
 
 
@@ -107,11 +155,21 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan grasps locally for one mesh and task")
     p.add_argument("mesh", help="mesh file (STL, OBJ, PLY, OFF, GLB) or example:NAME")
     p.add_argument("--task", help="TaskSpec JSON file (default: all defaults)")
-    p.add_argument("--out", help="write the PlanResult JSON here (default: stdout)")
+    p.add_argument("--out", help="write the PlanResult JSON (or the export) here (default: stdout)")
     p.add_argument("--units", default="m", choices=["m", "cm", "mm", "in"], help="mesh file units")
     p.add_argument("--max-edge-mm", type=_positive_mm, metavar="MM",
                    help="subdivide faces until no edge is longer (paint finer; same mesh as the upload "
                         "option max_edge_mm, so the task's stay_out_faces index the subdivided mesh)")
+    from core.export import FORMATS
+
+    p.add_argument("--format", default="json", choices=list(FORMATS),
+                   help="write this export instead of the PlanResult JSON (README: Exports)")
+    p.add_argument("--frame-id", help="frame name written with the exported poses")
+    p.add_argument("--object-pose", metavar="X,Y,Z,QX,QY,QZ,QW",
+                   help="the object's pose in the world frame (or 16 numbers, a row-major 4x4): "
+                        "exported poses are in that frame")
+    p.add_argument("--top", type=int, help="export only the N best grasps")
+    p.add_argument("--min-quality", type=float, help="export only grasps with quality >= this")
     p.set_defaults(func=_cmd_plan)
 
     s = sub.add_parser("serve", help="API + web UI + workers (+ its own Redis without REDIS_URL)")

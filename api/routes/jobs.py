@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Body, Header, Query, Response
+from fastapi import APIRouter, Body, Depends, Header, Query, Response
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
-from api import events, jobs
+from api import events, exports, jobs
 from api.deps import ServicesDep
 from api.models import JobStatus
 from api.problems import responses
@@ -59,13 +59,19 @@ def get_job(job_id: str, services: ServicesDep) -> dict:
 
 @router.get(
     "/{job_id}/result",
-    summary="Job result",
+    summary="Job result, or its export for a robot stack",
     response_model=PlanResult,
-    responses=responses(401, 404, 409, 503),
+    responses={**exports.RESULT_RESPONSES, **responses(401, 404, 409, 422, 503)},
 )
-def get_result(job_id: str, services: ServicesDep) -> Response:
-    """The PlanResult of a succeeded job (grasps best first); 409 problem while it is not finished."""
-    return Response(jobs.result_bytes(services, check_id(job_id)), media_type="application/json")
+def get_result(job_id: str, services: ServicesDep,
+               export: Annotated[exports.ExportRequest, Depends(exports.export_request)]) -> Response:
+    """The PlanResult of a succeeded job (grasps best first); 409 problem while it is not finished.
+
+    `format` (or `Accept`) exports it instead: MoveIt grasps, GraspGen / ACRONYM base link poses,
+    GPD grasp configs, CSV; the other parameters choose the frame, the object's pose in it and
+    the grasps (README, Exports). 422 for a bad parameter, 406 for an `Accept` no format has.
+    """
+    return exports.result_response(services, check_id(job_id), export)
 
 
 @router.get(
