@@ -23,7 +23,11 @@ def healthz() -> dict:
 @router.get("/readyz", summary="Readiness", response_model=Health, response_model_exclude_none=True,
             responses=responses(503))
 def readyz(services: ServicesDep) -> JSONResponse | dict:
-    """200 when Redis answers and at least one worker listens on the queue, else 503 problem."""
+    """200 when Redis answers and at least one worker listens on the queue, else 503 problem.
+
+    Workers are counted from RQ's worker registry. After Redis lost its data (restarted empty,
+    failed over, flushed) each worker registers again at its next heartbeat (`worker.main`).
+    """
     try:
         services.redis.ping()
         workers = Worker.count(queue=services.queue)

@@ -41,7 +41,8 @@ def submit_job(
 
     The id derives from the mesh and the normalised spec (defaults filled in), so submitting the
     same task again returns the same job (queued, running or succeeded) instead of planning twice;
-    a failed or canceled job is run afresh. An unknown `mesh_id` or a stay-out face index beyond
+    a failed or canceled job is run afresh, as a new run with a new `run_id` (writes of the old
+    run, if it is still finishing, are dropped). An unknown `mesh_id` or a stay-out face index beyond
     the mesh's face count is a 422 whose `errors` name the field; so is a spec asking for more work
     than one job may take (`num_grasps × num_perturbations` over `TASKGRASP_MAX_EVALUATIONS`,
     `max_iterations` over `TASKGRASP_MAX_SAMPLING_ITERATIONS`).
@@ -53,7 +54,11 @@ def submit_job(
 
 @router.get("/{job_id}", summary="Job status", response_model=JobStatus, responses=responses(401, 404, 503))
 def get_job(job_id: str, services: ServicesDep) -> dict:
-    """Status (`queued`, `running`, `succeeded`, `failed`, `canceled`), stage, progress, timestamps."""
+    """Status (`queued`, `running`, `succeeded`, `failed`, `canceled`), stage, progress, timestamps.
+
+    A job that Redis lost before it finished (Redis restarted empty, failed over or was flushed)
+    answers `failed` with a `job-lost` problem in `error`; submitting its spec again reruns it.
+    """
     return jobs.require_status(services, check_id(job_id))
 
 
