@@ -390,3 +390,9 @@ def test_the_registry_names_a_media_type_and_extension_for_every_format() -> Non
     assert format_for_media_type("TEXT/CSV") == "csv"
     assert format_for_media_type("application/json") == "json"
     assert format_for_media_type("image/png") is None
+
+
+@pytest.mark.parametrize("frame_id", ["=HYPERLINK(1)", "two words", "a\nb: c", "-x"])
+def test_a_frame_id_that_could_break_a_file_or_a_spreadsheet_is_rejected(frame_id) -> None:
+    with pytest.raises(ValueError, match="frame_id"):
+        ExportOptions(frame_id=frame_id)

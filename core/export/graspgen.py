@@ -30,6 +30,7 @@ import zipfile
 import numpy as np
 import yaml
 
+from core.export.moveit import YAML_DUMPER
 from core.export.options import ExportOptions, Selection, select
 from core.frames import matrix_quaternion
 from core.schemas import PlanResult
@@ -66,7 +67,7 @@ def write_yaml(result: PlanResult, options: ExportOptions) -> bytes:
     header = (f"# taskgrasp {result.version}: {len(grasps)} grasps, best first; {CONVENTION}.\n"
               f"# Gripper {result.spec.gripper.preset}, base link {sel.frames.base_link}; confidence = "
               "robustness r; cspace_position at the contact opening, pregrasp at max_width.\n")
-    return (header + yaml.safe_dump(data, sort_keys=False, allow_unicode=True)).encode()
+    return (header + yaml.dump(data, Dumper=YAML_DUMPER, sort_keys=False, allow_unicode=True)).encode()
 
 
 def _arrays(sel: Selection, options: ExportOptions) -> dict[str, np.ndarray]:

@@ -29,6 +29,8 @@ from core.export.options import ExportOptions, Selection, select
 from core.frames import matrix_quaternion
 from core.schemas import PlanResult
 
+#: libyaml's safe emitter when PyYAML has it: the same text as yaml.SafeDumper, ~4x faster.
+YAML_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 #: time_from_start of the posture points, s.
 POSTURE_TIME_S = 0.5
 
@@ -88,7 +90,7 @@ def write_yaml(result: PlanResult, options: ExportOptions) -> bytes:
     sel = select(result, options)
     header = (f"# taskgrasp {result.version}: {len(sel.grasps)} moveit_msgs/Grasp, best first; grasp_pose = "
               f"{sel.frames.base_link} in {sel.frame_id}.\n")
-    return (header + yaml.safe_dump(grasp_messages(sel, options), sort_keys=False)).encode()
+    return (header + yaml.dump(grasp_messages(sel, options), Dumper=YAML_DUMPER, sort_keys=False)).encode()
 
 
 def write_json(result: PlanResult, options: ExportOptions) -> bytes:

@@ -26,8 +26,9 @@ class ExportOptions(StrictModel):
     """How to export a result: which grasps, in which frame, with which motions (MoveIt)."""
 
     frame_id: str | None = Field(
-        default=None, min_length=1, max_length=256, pattern=r"^[^\s\"'\\]+$",
-        description="Frame name written with the poses (ROS frame_id, Isaac object_frame); default "
+        default=None, min_length=1, max_length=256, pattern=r"^[A-Za-z_/][A-Za-z0-9_./-]*$",
+        description="Frame name written with the poses (ROS frame_id, Isaac object_frame: letters, digits, "
+        "_ . / -, not starting with a digit, . or -); default "
         f"{OBJECT_FRAME_ID!r} without object_pose, {WORLD_FRAME_ID!r} with it.",
     )
     object_pose: list[list[float]] | None = Field(
