@@ -145,9 +145,9 @@ def result_response(services: Services, job_id: str, request: ExportRequest) -> 
     """The stored PlanResult, or its export in the requested format (see the module docstring)."""
     name = request.format or negotiate(request.accept)
     if name is None:
-        raise ApiError(406, f"Accept {request.accept!r} names no media type this route serves; use one of "
-                       + ", ".join(sorted({f.media_type for f in FORMATS.values()})) + " or ?format=",
-                       title="Not acceptable", kind="not-acceptable")
+        served = ", ".join(sorted({f.media_type for f in FORMATS.values()}))
+        raise ApiError(406, f"Accept {request.accept[:200]!r} names no media type this route serves; use "
+                       f"one of {served} or ?format=", title="Not acceptable", kind="not-acceptable")
     data = jobs.result_bytes(services, job_id)
     headers = {"Vary": "Accept"}
     if name == "json":

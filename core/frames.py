@@ -181,7 +181,7 @@ class GripperFrames:
         return np.matmul(np.asarray(tcp_poses, float), invert(self.base_to_tcp(width)))
 
     def describe(self) -> dict[str, Any]:
-        """JSON-able summary: base link, T_base←tcp at zero opening, joints, source."""
+        """JSON-able summary: base link, joint names, mimic joints, source and notes."""
         return {"base_link": self.base_link, "joint_names": self.joint_names,
                 "mimic_joints": list(self.mimic_joints), "source": self.source, "notes": self.notes}
 
