@@ -43,9 +43,18 @@ RETRY_AFTER_S = 10
 SUBMIT_LOCK_S = state.LOCK_TTL_S + 1
 
 
+#: Spec fields added after the first release, left out of the job id while unset, so a spec that
+#: does not use them keeps the id (and the stored result) it had before they existed.
+_LATER_OPTIONAL_FIELDS = {"gripper": ("base_link", "base_to_tcp", "finger_joints")}
+
+
 def canonical_spec_json(spec: TaskSpec) -> str:
     """The normalised spec (defaults filled in) without ``mesh_id``, as canonical JSON."""
     data = spec.model_dump(mode="json", exclude={"mesh_id"})
+    for section, names in _LATER_OPTIONAL_FIELDS.items():
+        for name in names:
+            if data[section].get(name, ...) is None:
+                del data[section][name]
     return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
@@ -213,7 +222,7 @@ def _enqueue(services: Services, spec: TaskSpec, job_id: str) -> dict[str, Any]:
     services.store.put_record(job_id, body)
     queue.enqueue(
         JOB_FUNCTION,
-        args=(job_id, spec.mesh_id, spec.model_dump(mode="json")),
+        args=(job_id, spec.mesh_id, spec.model_dump(mode="json"), body["run_id"]),
         job_id=job_id,
         meta={"run_id": body["run_id"]},
         job_timeout=settings.job_timeout_s,

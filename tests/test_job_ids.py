@@ -1,0 +1,19 @@
+"""Job ids are stable across releases: a spec that uses no newer field keeps its first-release id."""
+
+from api.jobs import job_id_for
+from core.schemas import TaskSpec
+
+MESH = "0" * 64
+#: Ids the first release (0f137bd) gave these specs.
+FIRST_RELEASE_IDS = {
+    "default": "0fb2e187542a26c7fdd708fc068c846a2baf919af80b52c47f9868812d54df73",
+}
+
+
+def test_a_default_spec_keeps_its_first_release_job_id():
+    assert job_id_for(TaskSpec(mesh_id=MESH)) == FIRST_RELEASE_IDS["default"]
+
+
+def test_a_spec_that_sets_a_newer_gripper_field_gets_its_own_id():
+    spec = TaskSpec(mesh_id=MESH, gripper={"base_link": "my_hand"})
+    assert job_id_for(spec) != FIRST_RELEASE_IDS["default"]
