@@ -34,6 +34,7 @@ from typing import Any, BinaryIO, Literal
 from urllib.parse import unquote
 
 import httpx
+import numpy as np
 from pydantic import BaseModel, Field
 
 from api.models import JobStatus, MeshInfo
@@ -307,22 +308,12 @@ def _spec_body(spec: TaskSpec | Mapping[str, Any]) -> Any:
 
 
 def _query_value(value: Any) -> str:
-    """A query parameter's text: booleans as ``true``/``false``, sequences (a 4×4, xyz + quaternion)
-    flattened and comma-separated."""
+    """A query parameter's text: booleans as ``true``/``false``; a sequence or array (``object_pose``
+    as a 4×4 or x, y, z, qx, qy, qz, qw) as its numbers, row-major, comma-separated."""
     if isinstance(value, bool):
         return "true" if value else "false"
-    if hasattr(value, "tolist"):
-        value = value.tolist()
-    if isinstance(value, (list, tuple)):
-        flat: list[Any] = []
-        stack = list(value)
-        while stack:
-            item = stack.pop(0)
-            if isinstance(item, (list, tuple)):
-                stack[:0] = list(item)
-            else:
-                flat.append(item)
-        return ",".join(repr(float(v)) if isinstance(v, float) else str(v) for v in flat)
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return ",".join(repr(float(v)) for v in np.asarray(value, dtype=float).ravel())
     return str(value)
 
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import csv
+import io
 import re
 import socket
 import subprocess
@@ -16,7 +18,9 @@ import sys
 import threading
 from collections.abc import Iterator
 
+import numpy as np
 import pytest
+import yaml
 from conftest import REPO, Service, child_env, free_port, start_process, start_workers, wait_ready
 from svc_helpers import LONG, SMALL, box_stl, iter_events
 
@@ -91,7 +95,8 @@ def test_sync_client_uploads_submits_streams_typed_events_and_fetches_the_result
     result = tg.result(job.id)
     assert isinstance(result, PlanResult) and result.grasps
     assert events[-1].result == result
-    assert progress[-1].grasps_so_far == result.grasps  # the rebuilt list, in final order
+    # the rebuilt list, in final order (progress events carry no base_pose)
+    assert progress[-1].grasps_so_far == [g.model_copy(update={"base_pose": None}) for g in result.grasps]
     assert tg.status(job.id).status == "succeeded"
     # the client's events are the wire's events: same names and ids as a plain SSE read
     with service.client() as raw:
@@ -294,6 +299,58 @@ def test_a_cut_event_stream_resumes_with_last_event_id_and_loses_nothing(tg, ser
 
 
 # ---------------------------------------------------------------------------------------------
+# exports
+# ---------------------------------------------------------------------------------------------
+
+
+def test_export_returns_each_format_with_its_options_and_saves_under_the_servers_name(tg, tmp_path):
+    mesh = tg.upload_mesh(box_stl((0.037, 0.05, 0.07)), filename="export.stl")
+    job = tg.submit(small_spec(mesh.id, seed=108))
+    result = tg.wait(job.id, timeout=120)
+    assert len(result.grasps) >= 3
+    formats = tg.export_formats()
+    assert {"json", "csv", "npz", "acronym", "moveit", "gpd", "graspgen"} <= set(formats)
+
+    table = tg.export(job.id, "csv", top=2, frame_id="table", path=tmp_path)  # a directory
+    (saved,) = tmp_path.iterdir()
+    assert saved.read_bytes() == table
+    assert saved.name.startswith(f"grasps-{job.id[:12]}") and saved.suffix == ".csv"
+    rows = list(csv.DictReader(io.StringIO(table.decode())))
+    assert [float(r["quality"]) for r in rows] == [g.quality for g in result.grasps[:2]]
+    assert {r["frame_id"] for r in rows} == {"table"}
+
+    # the object 1 m along world x: as a 4×4 (numpy) or as x,y,z + quaternion, the same export
+    world = np.eye(4)
+    world[0, 3] = 1.0
+    shifted = tg.export(job.id, "npz", object_pose=world, path=tmp_path / "shifted.npz")
+    assert tg.export(job.id, "npz", object_pose=(1, 0, 0, 0, 0, 0, 1)) == shifted
+    assert (tmp_path / "shifted.npz").read_bytes() == shifted
+    with np.load(io.BytesIO(shifted)) as npz:
+        transforms = npz["grasps_transforms"]
+    base = np.array([g.base_pose for g in result.grasps])
+    assert transforms.shape == base.shape
+    assert np.allclose(transforms[:, 0, 3], base[:, 0, 3] + 1.0) and np.allclose(transforms[:, 1:3, 3],
+                                                                                 base[:, 1:3, 3])
+    best = [g for g in result.grasps if g.quality >= result.grasps[0].quality]
+    moveit = yaml.safe_load(tg.export(job.id, "moveit", min_quality=result.grasps[0].quality))
+    assert len(moveit) == len(best)
+    assert PlanResult.model_validate_json(tg.export(job.id, "json")) == result
+
+    with pytest.raises(ProblemError) as unknown:
+        tg.export(job.id, "no-such-format")
+    assert unknown.value.status == 422 and unknown.value.errors[0]["field"] == "query.format"
+    with pytest.raises(ProblemError) as json_with_options:
+        tg.export(job.id, "json", top=1)
+    assert json_with_options.value.status == 422
+
+    async def export_async() -> bytes:
+        async with AsyncClient(tg.base_url) as atg:
+            return await atg.export(job.id, "csv", top=2, frame_id="table", path=tmp_path / "a.csv")
+
+    assert asyncio.run(export_async()) == table == (tmp_path / "a.csv").read_bytes()
+
+
+# ---------------------------------------------------------------------------------------------
 # API key
 # ---------------------------------------------------------------------------------------------
 
@@ -365,3 +422,6 @@ def test_the_readme_python_example_runs_as_written_against_the_service(service, 
     assert any(re.fullmatch(r"robustness \d+%: \d+ grasps", line) for line in lines), run.stdout
     quality = float(lines[-1].split()[0])
     assert 0.0 <= quality <= 1.0 and "[[" in lines[-1], lines[-1]
+    grasps = yaml.safe_load((tmp_path / "grasps.yaml").read_text())
+    assert grasps and grasps[0]["grasp_pose"]["header"]["frame_id"] == "world"
+    assert grasps[0]["grasp_quality"] == pytest.approx(quality)
