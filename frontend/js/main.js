@@ -700,9 +700,12 @@ function showResult(result) {
   const parts = [`${(result.grasps || []).length} grasps`, secs];
   if (typeof st.candidates_sampled === "number") parts.push(`${st.candidates_sampled} samples`);
   $("result-summary").textContent = parts.filter(Boolean).join(" · ");
-  if ((result.warnings || []).length) showMessage(result.warnings.join("\n"), "warn");
-  if (!(result.grasps || []).length) {
-    showMessage("No grasp satisfies this task. Try a smaller stay-out zone, a wider gripper, or more samples.", "warn");
+  const warnings = result.warnings || [];
+  if (!(result.grasps || []).length) { // the planner's warning says why and what to change
+    const why = warnings.length ? warnings : ["Try a smaller stay-out zone, a wider gripper, or more samples."];
+    showMessage(["No grasp satisfies this task.", ...why].join("\n"), "warn");
+  } else if (warnings.length) {
+    showMessage(warnings.join("\n"), "warn");
   }
 }
 
