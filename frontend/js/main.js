@@ -7,7 +7,7 @@ import { StayOutBrush } from "./paint.js";
 import { WrenchEditor } from "./wrench.js";
 import { GraspLayer, qualityCss } from "./grasps.js";
 import { drawHistogram } from "./histogram.js";
-import { initExportMenu, setExportEnabled } from "./exports.js";
+import { initExportMenu, saveBlob, setExportEnabled } from "./exports.js";
 import {
   GRIPPER_FIELDS, OBJECT_DEFAULTS, ROBUSTNESS_FIELDS, SAMPLING_FIELDS,
   applySchemaDefaults, numberFields, vectorField,
@@ -453,14 +453,7 @@ function applySpec(spec) {
 $("settings-defaults").addEventListener("click", () => { sampling.reset(); robustness.reset(); });
 
 function download(name, text) {
-  const url = URL.createObjectURL(new Blob([text], { type: "application/json" }));
-  const a = document.createElement("a");
-  a.href = url;
-  a.download = name;
-  document.body.append(a);
-  a.click();
-  a.remove();
-  setTimeout(() => URL.revokeObjectURL(url), 1000);
+  saveBlob(new Blob([text], { type: "application/json" }), name);
 }
 
 function baseName() {
