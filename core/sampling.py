@@ -184,23 +184,27 @@ def _sample_batch(
     if not len(centers):
         return
     # Close the pads at that pose: the real contacts define the grasp, and must pass every check.
+    # Then re-centre on the contacts and close again; a candidate the first closing rejected keeps
+    # that verdict, so only the first closing's successes are closed a second time.
     first = evaluate(ctx, centers, axes, approach)
-    centers = np.where((first.code == SUCCESS)[:, None], first.contacts.points.mean(axis=1), centers)
-    final = evaluate(ctx, centers, axes, approach)
-    code = np.where(first.code == SUCCESS, final.code, first.code)
+    closed = np.flatnonzero(first.code == SUCCESS)
+    centers[closed] = first.contacts.points[closed].mean(axis=1)
+    final = evaluate(ctx, centers[closed], axes[closed], approach[closed])
+    code = first.code.copy()
+    code[closed] = final.code
     for value, reason in REASONS.items():
         found.rejected[reason] += int((code == value).sum())
-    good = np.flatnonzero(code == SUCCESS)
-    keep = _distinct(found, centers[good], axes[good], spec.num_grasps)
-    pick = good[keep]
+    good = np.flatnonzero(final.code == SUCCESS)  # indices into `closed`
+    keep = _distinct(found, centers[closed[good]], axes[closed[good]], spec.num_grasps)
+    pick, row = closed[good[keep]], good[keep]
     c = final.contacts
     found.extend(
         centers=centers[pick],
         axes=axes[pick],
         approaches=approach[pick],
-        contacts=c.points[pick],
-        faces=c.faces[pick],
-        width=c.width[pick],
+        contacts=c.points[row],
+        faces=c.faces[row],
+        width=c.width[row],
     )
 
 
