@@ -222,7 +222,7 @@ def _enqueue(services: Services, spec: TaskSpec, job_id: str) -> dict[str, Any]:
     services.store.put_record(job_id, body)
     queue.enqueue(
         JOB_FUNCTION,
-        args=(job_id, spec.mesh_id, spec.model_dump(mode="json"), body["run_id"]),
+        args=(job_id, spec.mesh_id, spec.model_dump(mode="json")),
         job_id=job_id,
         meta={"run_id": body["run_id"]},
         job_timeout=settings.job_timeout_s,
