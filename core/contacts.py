@@ -462,11 +462,11 @@ class StayOutZone:
             centroids = triangles.mean(axis=1)
             self._tree = cKDTree(centroids)
             self._reach = float(np.linalg.norm(triangles - centroids[:, None], axis=2).max())
-            bvh = fcl.BVHModel()
-            bvh.beginModel(3 * len(self.faces), len(self.faces))
-            bvh.addSubModel(triangles.reshape(-1, 3), np.arange(3 * len(self.faces)).reshape(-1, 3))
-            bvh.endModel()
-            self._zone = fcl.CollisionObject(bvh, fcl.Transform())
+            self._triangles = triangles
+            self._zone: fcl.CollisionObject | None = None  # python-fcl's copy, built when first asked
+            from core import bvh  # here, not at import: numba stays out of the API process
+
+            self._sat = bvh.TriangleBVH(triangles) if bvh.available() else None
 
     def __bool__(self) -> bool:
         return bool(len(self.faces))
@@ -501,28 +501,65 @@ class StayOutZone:
         near = np.isfinite(near_dist).reshape(n, 2) & ~hit[:, None] & contacts.ok[:, None]
         if not near.any():
             return hit
-        frames = tcp_frames(axes, approaches)
-        slab = fcl.Box(tol.PATCH_DEPTH, gripper.finger_width, gripper.finger_depth)
-        box = fcl.CollisionObject(slab, fcl.Transform())
-        request, touched = fcl.CollisionRequest(), hit.copy()
-        for i, j in zip(*np.nonzero(near), strict=True):
-            if touched[i]:
-                continue
-            for rotation, centre in self._slabs(contacts, frames, i, j):
-                box.setTransform(fcl.Transform(rotation, centre))
-                if fcl.collide(box, self._zone, request, fcl.CollisionResult()):
-                    touched[i] = True
-                    break
+        from core import bvh
+
+        grasp, rotation, centre = self._slabs(contacts, tcp_frames(axes, approaches), near)
+        half = np.array([tol.PATCH_DEPTH, gripper.finger_width, gripper.finger_depth]) / 2
+        if self._sat is not None:
+            code = self._sat.overlap(centre, rotation, half)
+        else:
+            code = np.full(len(grasp), bvh.UNSURE, dtype=np.int8)
+        touched = hit.copy()
+        touched[grasp[code == bvh.HIT]] = True
+        for q in np.flatnonzero(code == bvh.UNSURE):  # near touching (or no numba): fcl decides
+            if not touched[grasp[q]] and self._fcl_touches(rotation[q], centre[q], 2 * half):
+                touched[grasp[q]] = True
         return touched
 
+    def _fcl_touches(self, rotation: np.ndarray, centre: np.ndarray, extents: np.ndarray) -> bool:
+        """python-fcl's verdict for one slab (a solid box) against the stay-out faces."""
+        if self._zone is None:
+            model = fcl.BVHModel()
+            model.beginModel(3 * len(self.faces), len(self.faces))
+            model.addSubModel(self._triangles.reshape(-1, 3), np.arange(3 * len(self.faces)).reshape(-1, 3))
+            model.endModel()
+            self._zone = fcl.CollisionObject(model, fcl.Transform())
+        box = fcl.CollisionObject(fcl.Box(*extents), fcl.Transform(rotation, centre))
+        return fcl.collide(box, self._zone, fcl.CollisionRequest(), fcl.CollisionResult()) > 0
+
     @staticmethod
-    def _slabs(contacts: JawContacts, frames: np.ndarray, i: int, j: int):
-        """(rotation, centre) of the pad slabs of jaw j of grasp i: first touch, then seated."""
-        inward = contacts.seat_normals[i, j]
-        direction = frames[i, :, 0] * (1.0 if j == 0 else -1.0)
-        yield frames[i], contacts.pad_centers[i, j] + direction * (tol.PATCH_DEPTH / 2)
-        if contacts.seated[i, j]:
-            y = frames[i, :, 1] - (frames[i, :, 1] @ inward) * inward
-            y /= np.linalg.norm(y)
-            rotation = np.column_stack([inward, y, np.cross(inward, y)])
-            yield rotation, contacts.points[i, j] + inward * (tol.PATCH_DEPTH / 2)
+    def _slabs(
+        contacts: JawContacts, frames: np.ndarray, near: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pad slabs of the `near` jaws: at first touch, and flush with the surface where seated.
+
+        Parameters
+        ----------
+        frames : (n, 3, 3) float
+            TCP frames.
+        near : (n, 2) bool
+            Jaws to make slabs for.
+
+        Returns
+        -------
+        grasp : (s,) int
+            Grasp of each slab, ascending.
+        rotation : (s, 3, 3) float
+            Slab axes (thickness, pad width, pad depth) as columns.
+        centre : (s, 3) float
+            Slab centres, metres.
+        """
+        i, j = np.nonzero(near)
+        direction = frames[i, :, 0] * np.where(j == 0, 1.0, -1.0)[:, None]
+        first = contacts.pad_centers[i, j] + direction * (tol.PATCH_DEPTH / 2)
+        seated = contacts.seated[i, j]
+        k, jk = i[seated], j[seated]
+        inward = contacts.seat_normals[k, jk]
+        y = frames[k, :, 1] - np.einsum("sk,sk->s", frames[k, :, 1], inward)[:, None] * inward
+        y /= np.linalg.norm(y, axis=1, keepdims=True)
+        flush = np.stack([inward, y, np.cross(inward, y)], axis=2)
+        grasp = np.concatenate([i, k])
+        order = np.argsort(grasp, kind="stable")
+        rotation = np.concatenate([frames[i], flush])[order]
+        centre = np.concatenate([first, contacts.points[k, jk] + inward * (tol.PATCH_DEPTH / 2)])[order]
+        return grasp[order], rotation, centre

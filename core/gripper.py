@@ -13,11 +13,13 @@ approach (palm → object), Y = Z × X. The gripper is three boxes:
 
 The TCP depth (palm face → TCP) is ``finger_length − finger_depth / 2``.
 
-Collision checks use python-fcl: the object is one OBBRSS BVH built once, each gripper box an
-fcl primitive (a solid, so an object part wholly inside a box counts). Two cheap numpy steps
-around fcl: boxes whose bounding sphere misses the object's bounding box are skipped, and for
-a closed object a box that meets no triangle is tested for lying wholly inside the object
-(one point-in-mesh query), which fcl's surface test alone would miss.
+Collision checks: each gripper box is a solid (an object part wholly inside a box counts) tested
+against the object's triangles. Boxes whose bounding sphere misses the object's bounding box are
+skipped; the rest go in one compiled call to `core.bvh.TriangleBVH` (a BVH walk and an exact
+box–triangle SAT), and the few it finds within `core.bvh.SURE_MARGIN_M` of touching to python-fcl
+(the object as one OBBRSS BVH, each box an fcl primitive), so every verdict is fcl's. Without numba
+every box goes to fcl. For a closed object a box that meets no triangle is tested for lying wholly
+inside the object (one point-in-mesh query), which a surface test alone would miss.
 """
 
 from __future__ import annotations
@@ -173,17 +175,22 @@ class CollisionChecker:
         self.mesh = mesh
         self.gripper = gripper
         self.approach_clearance = float(approach_clearance)
-        self._object = fcl.CollisionObject(_bvh(mesh), fcl.Transform())
+        self._object: fcl.CollisionObject | None = None  # built on the first fcl call
         boxes = gripper_boxes(gripper, gripper.max_width, approach_clearance)
         self._box_transforms = np.stack([T for _, T in boxes])  # (3, 4, 4)
         self._box_radii = np.array([0.5 * float(np.linalg.norm(e)) for e, _ in boxes])
+        self._box_halves = np.stack([0.5 * e for e, _ in boxes])  # (3, 3)
         self._boxes = [fcl.CollisionObject(fcl.Box(*e), fcl.Transform()) for e, _ in boxes]
         bounds = np.asarray(mesh.bounds, np.float64)
         self._lo, self._hi = bounds[0], bounds[1]
         self._closed = bool(mesh.is_watertight and mesh.is_winding_consistent)
         self._request = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
-        #: Counters for benchmarks: fcl calls made and boxes skipped by the prefilter.
-        self.stats = {"poses": 0, "fcl_calls": 0, "prefiltered": 0, "inside_tests": 0}
+        from core import bvh  # here, not at import: numba stays out of the API process
+
+        self._sat = bvh.TriangleBVH(mesh.triangles) if bvh.available() else None
+        #: Counters for benchmarks: fcl calls made, boxes the compiled test settled, boxes skipped
+        #: by the prefilter, inside tests.
+        self.stats = {"poses": 0, "fcl_calls": 0, "sat_boxes": 0, "prefiltered": 0, "inside_tests": 0}
 
     def collides(self, poses: np.ndarray) -> np.ndarray:
         """Collision of the open gripper at each pose.
@@ -202,14 +209,20 @@ class CollisionChecker:
         n = len(poses)
         world = np.matmul(poses[:, None], self._box_transforms[None])  # (n, 3, 4, 4)
         near = self._near_object(world[:, :, :3, 3])  # (n, 3)
+        from core import bvh
+
+        pose, box = np.nonzero(near)  # pose-major: a pose's boxes in gripper order
+        if self._sat is not None:
+            code = self._sat.overlap(world[pose, box, :3, 3], world[pose, box, :3, :3], self._box_halves[box])
+            self.stats["sat_boxes"] += int(np.count_nonzero(code != bvh.UNSURE))
+        else:
+            code = np.full(len(pose), bvh.UNSURE, dtype=np.int8)
         hit = np.zeros(n, dtype=bool)
-        unresolved = np.zeros((n, len(self._boxes)), dtype=bool)
-        for p, row in enumerate(near.tolist()):
-            boxes = [b for b, is_near in enumerate(row) if is_near]
-            if boxes and not any(self._box_hits_surface(b, world[p, b]) for b in boxes):
-                unresolved[p, boxes] = True
-            elif boxes:
-                hit[p] = True
+        hit[pose[code == bvh.HIT]] = True
+        for q in np.flatnonzero(code == bvh.UNSURE):  # near touching (or no numba): fcl decides
+            if not hit[pose[q]] and self._box_hits_surface(box[q], world[pose[q], box[q]]):
+                hit[pose[q]] = True
+        unresolved = near & ~hit[:, None]  # every near box of a pose whose boxes all missed
         if self._closed and unresolved.any():
             hit |= self._boxes_inside(world, unresolved)
         self.stats["poses"] += n
@@ -222,6 +235,8 @@ class CollisionChecker:
         return np.linalg.norm(gap, axis=-1) <= self._box_radii + PREFILTER_MARGIN_M
 
     def _box_hits_surface(self, b: int, transform: np.ndarray) -> bool:
+        if self._object is None:
+            self._object = fcl.CollisionObject(_bvh(self.mesh), fcl.Transform())
         box = self._boxes[b]
         box.setTransform(fcl.Transform(transform[:3, :3], transform[:3, 3]))
         self.stats["fcl_calls"] += 1

@@ -1,0 +1,273 @@
+"""Boxes against triangle meshes: a triangle BVH and an exact box–triangle test, compiled with numba.
+
+`TriangleBVH` answers, for many oriented boxes at once, whether each box overlaps any triangle of
+a fixed set (the object's surface, or the stay-out faces). It stands in for one python-fcl call per
+box (~15 µs of Python each): one compiled call walks the BVH for every box and runs the
+separating-axis test (SAT) on the triangles the walk cannot prune.
+
+The SAT is exact up to round-off (~1e-17 m here), python-fcl's GJK up to its own tolerances (libccd
+treats squared lengths below machine epsilon as zero, i.e. lengths below ~1.5e-8 m), so the two can
+disagree only on boxes within a hair of touching. Each box is therefore answered as
+
+- `MISS`: every triangle lies farther than `SURE_MARGIN_M` from the box along some separating axis;
+- `HIT`: some triangle overlaps the box by more than `SURE_MARGIN_M` along every candidate axis
+  (the penetration depth of a box and a triangle is attained on one of the 13 SAT axes);
+- `UNSURE`: neither; the callers ask python-fcl, so every verdict is the one fcl would give.
+
+A box is ``(centre (3,), rotation (3, 3), half extents (3,))`` in the triangles' frame (metres); the
+rotation's columns are the box axes. Boxes are solid: a triangle wholly inside a box overlaps it.
+Without numba (an optional accelerator in the sense of `trimesh.ray`'s embree) `available()` is
+false and callers use python-fcl for every box.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a dependency; this keeps the fcl path usable
+    numba = None
+
+log = logging.getLogger(__name__)
+
+#: Answers of `TriangleBVH.overlap`.
+MISS, HIT, UNSURE = 0, 1, 2
+
+#: Boxes closer than this to touching (m, along the best separating axis, or in penetration depth)
+#: are UNSURE and left to python-fcl. 1 µm: 60× libccd's zero-length threshold (~1.5e-8 m), 10⁴× the
+#: SAT's round-off on 0.1 m parts, and far below anything a gripper can tell apart.
+SURE_MARGIN_M = 1e-6
+
+#: Triangles per BVH leaf.
+LEAF_SIZE = 4
+
+#: A cross-product axis shorter than this fraction of its edge (edge nearly parallel to a box axis)
+#: is skipped: its normalised gap would carry rounding of ~1e-16 m / this ratio, and its separation
+#: is within ratio × part size (< 1e-10 m) of one of the other axes'.
+PARALLEL_RATIO = 1e-9
+
+#: Deepest BVH walk (median splits of up to 2⁶⁰ triangles need 60 levels).
+_STACK = 128
+
+
+def available() -> bool:
+    """Whether the compiled kernels can run (numba importable)."""
+    return numba is not None
+
+
+def _jit(function):
+    return numba.njit(cache=True, nogil=True)(function) if numba is not None else function
+
+
+@_jit
+def _build(tri_lo, tri_hi, centroid, leaf_size):
+    """Median-split BVH over triangle boxes; returns the triangle order and the node arrays."""
+    m = centroid.shape[0]
+    cap = 2 * m + 1
+    lo = np.empty((cap, 3))
+    hi = np.empty((cap, 3))
+    left = np.full(cap, -1, np.int64)
+    right = np.full(cap, -1, np.int64)
+    start = np.zeros(cap, np.int64)
+    count = np.zeros(cap, np.int64)
+    order = np.arange(m)
+    stack_node = np.empty(_STACK, np.int64)
+    stack_s = np.empty(_STACK, np.int64)
+    stack_e = np.empty(_STACK, np.int64)
+    stack_node[0], stack_s[0], stack_e[0] = 0, 0, m
+    depth, nodes = 1, 1
+    while depth > 0:
+        depth -= 1
+        node, s, e = stack_node[depth], stack_s[depth], stack_e[depth]
+        c_lo = np.full(3, np.inf)
+        c_hi = np.full(3, -np.inf)
+        for k in range(3):
+            lo[node, k] = np.inf
+            hi[node, k] = -np.inf
+        for t in range(s, e):
+            f = order[t]
+            for k in range(3):
+                lo[node, k] = min(lo[node, k], tri_lo[f, k])
+                hi[node, k] = max(hi[node, k], tri_hi[f, k])
+                c_lo[k] = min(c_lo[k], centroid[f, k])
+                c_hi[k] = max(c_hi[k], centroid[f, k])
+        if e - s <= leaf_size:
+            start[node], count[node] = s, e - s
+            continue
+        axis = int(np.argmax(c_hi - c_lo))
+        part = order[s:e].copy()
+        keys = np.empty(e - s)
+        for t in range(e - s):
+            keys[t] = centroid[part[t], axis]
+        order[s:e] = part[np.argsort(keys)]
+        mid = (s + e) // 2
+        left[node], right[node] = nodes, nodes + 1
+        stack_node[depth], stack_s[depth], stack_e[depth] = nodes + 1, mid, e
+        stack_node[depth + 1], stack_s[depth + 1], stack_e[depth + 1] = nodes, s, mid
+        depth += 2
+        nodes += 2
+    return order, lo[:nodes].copy(), hi[:nodes].copy(), left[:nodes].copy(), right[:nodes].copy(), \
+        start[:nodes].copy(), count[:nodes].copy()
+
+
+@_jit
+def _axis_gap(a0, a1, a2, v, h, length):
+    """Gap between the triangle (rows of v, box frame) and the box along axis a (|a| = length)."""
+    p0 = a0 * v[0, 0] + a1 * v[0, 1] + a2 * v[0, 2]
+    p1 = a0 * v[1, 0] + a1 * v[1, 1] + a2 * v[1, 2]
+    p2 = a0 * v[2, 0] + a1 * v[2, 1] + a2 * v[2, 2]
+    r = h[0] * abs(a0) + h[1] * abs(a1) + h[2] * abs(a2)
+    low = min(p0, min(p1, p2))
+    high = max(p0, max(p1, p2))
+    return max(low - r, -r - high) / length
+
+
+@_jit
+def _triangle_gap(tri, c, R, h, margin):
+    """Largest gap over the SAT axes (> 0: separated by it; ≤ 0: minus the penetration depth).
+
+    Returns as soon as a gap exceeds `margin` (separation is then certain).
+    """
+    v = np.empty((3, 3))
+    for i in range(3):
+        d0, d1, d2 = tri[i, 0] - c[0], tri[i, 1] - c[1], tri[i, 2] - c[2]
+        for k in range(3):
+            v[i, k] = d0 * R[0, k] + d1 * R[1, k] + d2 * R[2, k]
+    best = -np.inf
+    for k in range(3):  # the box's face normals
+        low = min(v[0, k], min(v[1, k], v[2, k]))
+        high = max(v[0, k], max(v[1, k], v[2, k]))
+        best = max(best, max(low - h[k], -h[k] - high))
+    if best > margin:
+        return best
+    e = np.empty((3, 3))
+    for k in range(3):
+        e[0, k] = v[1, k] - v[0, k]
+        e[1, k] = v[2, k] - v[1, k]
+        e[2, k] = v[0, k] - v[2, k]
+    n0 = e[0, 1] * e[1, 2] - e[0, 2] * e[1, 1]  # the triangle's normal
+    n1 = e[0, 2] * e[1, 0] - e[0, 0] * e[1, 2]
+    n2 = e[0, 0] * e[1, 1] - e[0, 1] * e[1, 0]
+    length = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    if length > 0.0:
+        best = max(best, _axis_gap(n0, n1, n2, v, h, length))
+        if best > margin:
+            return best
+    for i in range(3):  # edge × box axis: (e × x̂, e × ŷ, e × ẑ)
+        x, y, z = e[i, 0], e[i, 1], e[i, 2]
+        edge = np.sqrt(x * x + y * y + z * z)
+        floor = PARALLEL_RATIO * edge
+        length = np.sqrt(y * y + z * z)
+        if length > floor and length > 0.0:
+            best = max(best, _axis_gap(0.0, z, -y, v, h, length))
+        length = np.sqrt(x * x + z * z)
+        if length > floor and length > 0.0:
+            best = max(best, _axis_gap(-z, 0.0, x, v, h, length))
+        length = np.sqrt(x * x + y * y)
+        if length > floor and length > 0.0:
+            best = max(best, _axis_gap(y, -x, 0.0, v, h, length))
+        if best > margin:
+            return best
+    return best
+
+
+@_jit
+def _overlap(centres, rotations, halves, tris, lo, hi, left, right, start, count, margin, out):
+    """MISS / HIT / UNSURE of every box against the triangles (see the module docstring)."""
+    stack = np.empty(_STACK, np.int64)
+    ext = np.empty(3)
+    for b in range(centres.shape[0]):
+        c, R, h = centres[b], rotations[b], halves[b]
+        for i in range(3):  # half extents of the box's axis-aligned bounds
+            ext[i] = abs(R[i, 0]) * h[0] + abs(R[i, 1]) * h[1] + abs(R[i, 2]) * h[2]
+        code = MISS
+        stack[0] = 0
+        depth = 1
+        while depth > 0 and code != HIT:
+            depth -= 1
+            node = stack[depth]
+            apart = False
+            for i in range(3):
+                if lo[node, i] - margin > c[i] + ext[i] or hi[node, i] + margin < c[i] - ext[i]:
+                    apart = True
+            if not apart:  # the node's box against the box's own axes
+                for k in range(3):
+                    d = 0.0
+                    r = h[k] + margin
+                    for i in range(3):
+                        mid = 0.5 * (lo[node, i] + hi[node, i])
+                        d += R[i, k] * (mid - c[i])
+                        r += abs(R[i, k]) * 0.5 * (hi[node, i] - lo[node, i])
+                    if abs(d) > r:
+                        apart = True
+            if apart:
+                continue
+            if left[node] < 0:
+                for t in range(start[node], start[node] + count[node]):
+                    gap = _triangle_gap(tris[t], c, R, h, margin)
+                    if gap < -margin:
+                        code = HIT
+                        break
+                    if gap <= margin:
+                        code = UNSURE
+            else:
+                stack[depth] = right[node]
+                stack[depth + 1] = left[node]
+                depth += 2
+        out[b] = code
+
+
+class TriangleBVH:
+    """A fixed set of triangles, ready for `overlap` queries.
+
+    Parameters
+    ----------
+    triangles : (m, 3, 3) float
+        Triangle corners, metres.
+    """
+
+    def __init__(self, triangles: np.ndarray) -> None:
+        if not available():
+            raise RuntimeError("TriangleBVH needs numba; check available() first")
+        tris = np.ascontiguousarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+        order, *nodes = _build(tris.min(axis=1), tris.max(axis=1), tris.mean(axis=1), LEAF_SIZE)
+        self._tris = np.ascontiguousarray(tris[order])
+        self._nodes = nodes  # lo, hi, left, right, start, count
+
+    def overlap(self, centres: np.ndarray, rotations: np.ndarray, halves: np.ndarray) -> np.ndarray:
+        """Overlap of n solid boxes with the triangles.
+
+        Parameters
+        ----------
+        centres : (n, 3) float
+            Box centres, metres.
+        rotations : (n, 3, 3) float
+            Box axes as columns (orthonormal).
+        halves : (n, 3) or (3,) float
+            Half extents along the box axes, metres.
+
+        Returns
+        -------
+        (n,) int8
+            `MISS`, `HIT` or `UNSURE` per box.
+        """
+        centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 3)
+        n = len(centres)
+        rotations = np.ascontiguousarray(np.broadcast_to(rotations, (n, 3, 3)), dtype=np.float64)
+        halves = np.ascontiguousarray(np.broadcast_to(halves, (n, 3)), dtype=np.float64)
+        out = np.empty(n, np.int8)
+        if n and len(self._tris):
+            _overlap(centres, rotations, halves, self._tris, *self._nodes, SURE_MARGIN_M, out)
+        else:
+            out[:] = MISS
+        return out
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels now, e.g. before a worker forks."""
+    if available():
+        tri = np.array([[[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]] * 5)
+        TriangleBVH(tri).overlap(np.zeros((1, 3)), np.eye(3), np.ones(3))
