@@ -111,7 +111,8 @@ def plan_job(job_id: str, mesh_id: str, spec: dict[str, Any]) -> dict[str, Any]:
     reporter = Reporter(r, job_id, run_id, ttl)
     try:
         mesh = store.load_mesh(mesh_id)
-        result = plan(mesh, spec, progress=reporter, should_stop=reporter.should_stop)
+        units = store.mesh_info(mesh_id).get("units")  # an implausible size is warned in the result too
+        result = plan(mesh, spec, progress=reporter, should_stop=reporter.should_stop, units=units)
     except PlanCancelledError:
         if reporter.superseded:
             return _superseded(r, job_id, run_id, "the rest of the run")

@@ -4,7 +4,7 @@ warns when the object's size is implausible for the declared units and names the
 from __future__ import annotations
 
 import pytest
-from svc_helpers import box_stl, upload
+from svc_helpers import box_stl, upload, wait_status
 
 pytestmark = pytest.mark.service
 
@@ -55,3 +55,14 @@ def test_examples_are_plausible_in_metres(client):
 def test_openapi_documents_the_suggestion(client):
     props = client.get("/openapi.json").json()["components"]["schemas"]["MeshInfo"]["properties"]
     assert props["suggested_units"]["description"] and props["units_warning"]["description"]
+
+
+def test_a_job_on_the_mis_scaled_mesh_carries_the_warning_in_its_result(client):
+    info = upload(client, box_stl(MALLET), filename="mallet.stl", units="mm").json()
+    spec = {"mesh_id": info["id"], "sampling": {"num_grasps": 5, "max_iterations": 200},
+            "robustness": {"num_perturbations": 5}}
+    r = client.post("/v1/jobs", json=spec)
+    assert r.status_code == 202, r.text
+    assert wait_status(client, r.json()["id"], {"succeeded", "failed"})["status"] == "succeeded"
+    result = client.get(f"/v1/jobs/{r.json()['id']}/result").json()
+    assert info["units_warning"] in result["warnings"]
