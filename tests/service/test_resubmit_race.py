@@ -31,7 +31,7 @@ from rq import Queue
 from rq.executions import ExecutionRegistry
 from rq.job import Job
 from rq.serializers import JSONSerializer
-from svc_helpers import example_spec, iter_events
+from svc_helpers import example_spec, iter_events, wait_status
 
 from api.jobs import _forget_rq_job
 from api.serve import descendants
@@ -128,7 +128,7 @@ def test_the_job_lock_excludes_a_second_holder_and_is_freed(r):
 
 @dataclass
 class Stack:
-    """redis-server, the API and two workers, each worker with its own test-hold directory."""
+    """redis-server, the API and workers, each worker with its own test-hold directory."""
 
     base: str
     redis_url: str
@@ -148,7 +148,9 @@ class Stack:
         wait_for(lambda: any((d / f"{point}.held").exists() for d in self.holds), timeout_s=60,
                  what=f"a job held at {point}", procs=self.procs)
         (index,) = [i for i, d in enumerate(self.holds) if (d / f"{point}.held").exists()]
-        (self.holds[1 - index] / point).unlink()
+        for i, d in enumerate(self.holds):
+            if i != index:
+                (d / point).unlink()
         return index
 
     def release(self, index: int, point: str, old_run: str) -> None:
@@ -160,10 +162,11 @@ class Stack:
                  timeout_s=60, what="the old run to stop", procs=self.procs)
 
 
-@pytest.fixture
-def stack(tmp_path):
+@pytest.fixture(params=[2])
+def stack(request, tmp_path):
+    """A `Stack` with ``request.param`` workers (2 unless a test asks otherwise)."""
     rs = start_redis(tmp_path)
-    holds = [tmp_path / f"hold{i}" for i in range(2)]
+    holds = [tmp_path / f"hold{i}" for i in range(request.param)]
     env = child_env(REDIS_URL=rs.url, TASKGRASP_STORE_DIR=str(tmp_path / "store"))
     workers = []
     for i, d in enumerate(holds):
@@ -176,7 +179,7 @@ def stack(tmp_path):
     procs = [rs.proc, *workers, api]
     s = Stack(f"http://127.0.0.1:{port}", rs.url, tmp_path / "store", holds, workers, procs)
     try:
-        wait_ready(s.base, s.procs, workers=2)
+        wait_ready(s.base, s.procs, workers=len(workers))
         yield s
     finally:
         for p in reversed(s.procs):
@@ -188,7 +191,8 @@ MEDIUM = {"sampling": {"num_grasps": 40, "seed": 8}, "robustness": {"num_perturb
 
 
 def _new_run_to_the_end(client: httpx.Client, job_id: str, run_id: str) -> list:
-    """The new run's SSE stream, followed until its result; every status event is of ``run_id``."""
+    """The new run's SSE stream once it ended (bounded wait); every status event is of ``run_id``."""
+    wait_status(client, job_id, {"succeeded", "failed", "canceled"}, timeout_s=60)
     events = list(iter_events(client, job_id))
     statuses = [e.data for e in events if e.event == "status"]
     assert {s["run_id"] for s in statuses} == {run_id}
@@ -258,3 +262,22 @@ def test_old_run_paused_before_its_final_write_drops_its_result_after_redis_lost
         stack.release(held, "final", old["run_id"])  # the old run tries to write its result now
         _assert_new_run_kept(client, stack, new["id"], done, events, stored)
         assert "its succeeded outcome dropped" in stack.workers[held].log.read_text()
+
+
+@pytest.mark.parametrize("stack", [1], indirect=True)
+def test_with_one_worker_the_new_run_runs_after_the_old_one_stopped(stack):
+    # RQ's bookkeeping of the old run (same RQ job id) ends after the new run is queued: the new
+    # RQ job must still carry the new run id (it is in the job's meta, which RQ does not rewrite).
+    with httpx.Client(base_url=stack.base, timeout=30) as client:
+        spec = example_spec(client, "key", **MEDIUM)
+        stack.hold("start")
+        old = client.post("/v1/jobs", json=spec).json()
+        stack.holder("start")
+        assert client.delete(f"/v1/jobs/{old['id']}").json()["status"] == "canceled"
+        new = client.post("/v1/jobs", json=spec).json()
+        assert new["status"] == "queued" and new["run_id"] != old["run_id"]
+        stack.release(0, "start", old["run_id"])  # only then can the one worker take the new run
+        _new_run_to_the_end(client, new["id"], new["run_id"])
+        done = client.get(f"/v1/jobs/{new['id']}").json()
+        assert done["status"] == "succeeded" and done["attempt"] == 1 and done["run_id"] == new["run_id"]
+        assert _snapshot(stack, new["id"])[3] == done
