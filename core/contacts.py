@@ -8,6 +8,7 @@ the part of the footprint within `tol.PATCH_DEPTH` of that first touch.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import fcl
@@ -464,6 +465,7 @@ class StayOutZone:
             self._reach = float(np.linalg.norm(triangles - centroids[:, None], axis=2).max())
             self._triangles = triangles
             self._zone: fcl.CollisionObject | None = None  # python-fcl's copy, built when first asked
+            self._fcl_lock = threading.Lock()
             from core import bvh  # here, not at import: numba stays out of the API process
 
             self._sat = bvh.TriangleBVH(triangles) if bvh.available() else None
@@ -518,14 +520,16 @@ class StayOutZone:
 
     def _fcl_touches(self, rotation: np.ndarray, centre: np.ndarray, extents: np.ndarray) -> bool:
         """python-fcl's verdict for one slab (a solid box) against the stay-out faces."""
-        if self._zone is None:
-            model = fcl.BVHModel()
-            model.beginModel(3 * len(self.faces), len(self.faces))
-            model.addSubModel(self._triangles.reshape(-1, 3), np.arange(3 * len(self.faces)).reshape(-1, 3))
-            model.endModel()
-            self._zone = fcl.CollisionObject(model, fcl.Transform())
-        box = fcl.CollisionObject(fcl.Box(*extents), fcl.Transform(rotation, centre))
-        return fcl.collide(box, self._zone, fcl.CollisionRequest(), fcl.CollisionResult()) > 0
+        with self._fcl_lock:  # one thread at a time through fcl's shared zone model
+            if self._zone is None:
+                corners = np.arange(3 * len(self.faces)).reshape(-1, 3)
+                model = fcl.BVHModel()
+                model.beginModel(3 * len(self.faces), len(self.faces))
+                model.addSubModel(self._triangles.reshape(-1, 3), corners)
+                model.endModel()
+                self._zone = fcl.CollisionObject(model, fcl.Transform())
+            box = fcl.CollisionObject(fcl.Box(*extents), fcl.Transform(rotation, centre))
+            return fcl.collide(box, self._zone, fcl.CollisionRequest(), fcl.CollisionResult()) > 0
 
     @staticmethod
     def _slabs(

@@ -25,6 +25,7 @@ inside the object (one point-in-mesh query), which a surface test alone would mi
 from __future__ import annotations
 
 import logging
+import threading
 from dataclasses import asdict
 
 import fcl
@@ -176,6 +177,7 @@ class CollisionChecker:
         self.gripper = gripper
         self.approach_clearance = float(approach_clearance)
         self._object: fcl.CollisionObject | None = None  # built on the first fcl call
+        self._fcl_lock = threading.Lock()
         boxes = gripper_boxes(gripper, gripper.max_width, approach_clearance)
         self._box_transforms = np.stack([T for _, T in boxes])  # (3, 4, 4)
         self._box_radii = np.array([0.5 * float(np.linalg.norm(e)) for e, _ in boxes])
@@ -189,7 +191,7 @@ class CollisionChecker:
 
         self._sat = bvh.TriangleBVH(mesh.triangles) if bvh.available() else None
         #: Counters for benchmarks: fcl calls made, boxes the compiled test settled, boxes skipped
-        #: by the prefilter, inside tests.
+        #: by the prefilter, inside tests (exact when one thread uses the checker).
         self.stats = {"poses": 0, "fcl_calls": 0, "sat_boxes": 0, "prefiltered": 0, "inside_tests": 0}
 
     def collides(self, poses: np.ndarray) -> np.ndarray:
@@ -235,12 +237,13 @@ class CollisionChecker:
         return np.linalg.norm(gap, axis=-1) <= self._box_radii + PREFILTER_MARGIN_M
 
     def _box_hits_surface(self, b: int, transform: np.ndarray) -> bool:
-        if self._object is None:
-            self._object = fcl.CollisionObject(_bvh(self.mesh), fcl.Transform())
-        box = self._boxes[b]
-        box.setTransform(fcl.Transform(transform[:3, :3], transform[:3, 3]))
-        self.stats["fcl_calls"] += 1
-        return fcl.collide(box, self._object, self._request, fcl.CollisionResult()) > 0
+        with self._fcl_lock:  # the fcl objects are shared and mutated: one thread at a time
+            if self._object is None:
+                self._object = fcl.CollisionObject(_bvh(self.mesh), fcl.Transform())
+            box = self._boxes[b]
+            box.setTransform(fcl.Transform(transform[:3, :3], transform[:3, 3]))
+            self.stats["fcl_calls"] += 1
+            return fcl.collide(box, self._object, self._request, fcl.CollisionResult()) > 0
 
     def _boxes_inside(self, world: np.ndarray, unresolved: np.ndarray) -> np.ndarray:
         """(n,) bool: some unresolved box (touching no triangle) lies inside the closed object."""

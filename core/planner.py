@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from core import tol
+from core import forked, tol
 from core.contacts import StayOutZone
 from core.context import PlanContext
 from core.errors import PlanCancelledError, SpecError, SubdivisionLimitError
@@ -55,6 +55,7 @@ def plan(
     progress: ProgressFn | None = None,
     should_stop: Callable[[], bool] | None = None,
     units: str | None = None,
+    workers: int | None = None,
 ) -> PlanResult:
     """Plan parallel-jaw grasps ranked by their robustness at doing the task.
 
@@ -73,6 +74,10 @@ def plan(
         Units the mesh file was declared in (one of `core.mesh.UNITS`): a path is loaded with
         them, a Trimesh is taken as already scaled to metres. When given, an object whose size is
         implausible for them gets a warning naming the unit that would fit (`units_warning`).
+    workers : int, optional
+        Processes the robustness stage (the bulk of the work) is shared out over; default
+        ``TASKGRASP_PLAN_WORKERS``, whose default 0 means one per core. The result does not depend
+        on it.
 
     Returns
     -------
@@ -108,7 +113,7 @@ def plan(
         ctx.warnings.append(_no_candidate_reason(ctx, candidates))
 
     clock = time.perf_counter()
-    grasps = _evaluate_robustness(ctx, candidates, rng, report, check_stop)
+    grasps = _evaluate_robustness(ctx, candidates, rng, report, check_stop, _workers(workers))
     seconds["robustness"] = time.perf_counter() - clock
     grasps.sort(key=lambda g: -g.quality)  # stable: ties keep sampling order
     report("done", 1.0, grasps)
@@ -130,6 +135,21 @@ def plan(
         warnings=ctx.warnings,
         version=__version__,
     )
+
+
+def cpu_count() -> int:
+    """Cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _workers(workers: int | None) -> int:
+    """Robustness processes: as asked, else ``TASKGRASP_PLAN_WORKERS``, where 0 is one per core."""
+    if workers is None:
+        workers = get_settings().plan_workers
+    return max(1, int(workers) if workers else cpu_count())
 
 
 def build_context(mesh: trimesh.Trimesh, spec: TaskSpec) -> PlanContext:
@@ -163,22 +183,32 @@ def _evaluate_robustness(
     rng: np.random.Generator,
     report: ProgressFn,
     check_stop: Callable[[], None],
+    workers: int = 1,
 ) -> list[Grasp]:
-    """Perturb every candidate, in chunks so progress and cancellation stay responsive."""
+    """Perturb every candidate, in chunks so progress and cancellation stay responsive.
+
+    With ``workers > 1`` the chunks are shared out round-robin between this process and
+    ``workers − 1`` forked copies of it (`core.forked`); they are reported in order, and a chunk's
+    outcome does not depend on which process ran it.
+    """
     count = len(candidates)
     samples = ctx.spec.robustness.num_perturbations
     # All draws up front, in one fixed order: results do not depend on the chunk size.
     noise = rng.standard_normal((count, samples, NOISE_DIM))
+    parts = [slice(s, min(s + tol.ROBUSTNESS_CHUNK, count)) for s in range(0, count, tol.ROBUSTNESS_CHUNK)]
+
+    def tally(k: int) -> np.ndarray:
+        part, c = parts[k], candidates
+        return robustness(ctx, c.centers[part], c.axes[part], c.approaches[part], noise[part])
+
     grasps: list[Grasp] = []
-    for start in range(0, count, tol.ROBUSTNESS_CHUNK):
-        check_stop()
-        part = slice(start, min(start + tol.ROBUSTNESS_CHUNK, count))
-        tally = robustness(
-            ctx, candidates.centers[part], candidates.axes[part], candidates.approaches[part], noise[part]
-        )
-        grasps.extend(_grasp_models(candidates, part, tally, samples))
-        done = part.stop / count
-        report("robustness", _SAMPLING_SHARE + (1 - _SAMPLING_SHARE) * done, list(grasps))
+    with forked.RoundRobin(tally, len(parts), workers) as chunks:
+        for k, counts in enumerate(chunks):
+            grasps.extend(_grasp_models(candidates, parts[k], counts, samples))
+            done = parts[k].stop / count
+            report("robustness", _SAMPLING_SHARE + (1 - _SAMPLING_SHARE) * done, list(grasps))
+            if k + 1 < len(parts):
+                check_stop()
     return grasps
 
 

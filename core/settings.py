@@ -56,6 +56,11 @@ class Settings(BaseSettings):
     max_sampling_iterations: int = Field(
         default=20_000, ge=1, description="Largest sampling.max_iterations of one job (422 beyond)."
     )
+    plan_workers: int = Field(
+        default=0, ge=0,
+        description="Processes a plan's robustness stage is shared out over; 0: one per core (a queue "
+        "worker uses fewer while other jobs run or wait, so that busy workers keep one core each).",
+    )
     cors_origins: str = Field(
         default="", description="Comma-separated origins allowed by CORS; empty: no CORS headers at all."
     )

@@ -1,0 +1,97 @@
+"""core.forked and the planner's robustness stage shared over processes: same results as one process."""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import pytest
+
+from core import forked, plan
+from core.examples import example_task
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+
+
+def _square_and_pid(k: int) -> tuple[int, int]:
+    return k * k, os.getpid()
+
+
+def test_jobs_are_shared_round_robin_and_yielded_in_order() -> None:
+    assert forked.can_fork(), "the test process runs other threads: nothing here would fork"
+    with forked.RoundRobin(_square_and_pid, 7, 3) as results:
+        got = list(results)
+    assert [v for v, _ in got] == [k * k for k in range(7)]
+    pids = [pid for _, pid in got]
+    assert {pids[k] for k in range(0, 7, 3)} == {os.getpid()}
+    assert len({pids[1], pids[2], os.getpid()}) == 3  # two forked copies
+    assert pids[4] == pids[1] and pids[5] == pids[2]
+
+
+def test_a_copy_that_dies_leaves_its_jobs_to_this_process() -> None:
+    def work(k: int) -> int:
+        if forked._IN_COPY and k == 3:
+            os._exit(9)  # killed mid-way: job 1 was delivered, 3 and 5 were not
+        return k + 100
+
+    with forked.RoundRobin(work, 6, 2) as results:
+        assert list(results) == [100, 101, 102, 103, 104, 105]
+
+
+def test_an_error_in_a_copy_is_raised_here() -> None:
+    def work(k: int) -> int:
+        if k == 3:
+            raise ValueError("job 3 cannot be done")
+        return k
+
+    with pytest.raises(ValueError, match="job 3"), forked.RoundRobin(work, 6, 2) as results:
+        list(results)
+
+
+def test_leaving_early_kills_and_reaps_the_copies() -> None:
+    rr = forked.RoundRobin(_square_and_pid, 50, 2)
+    with rr as results:
+        next(results)
+        pids = [pid for pid, _ in rr._copies.values()]
+    assert len(pids) == 1
+    with pytest.raises(ChildProcessError):  # reaped: no zombie left behind
+        os.waitpid(pids[0], os.WNOHANG)
+
+
+def test_no_fork_while_other_threads_run() -> None:
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()
+    try:
+        rr = forked.RoundRobin(_square_and_pid, 4, 2)
+        with rr as results:
+            assert {pid for _, pid in results} == {os.getpid()}
+        assert rr.workers == 1
+    finally:
+        stop.set()
+        thread.join()
+
+
+def _without_timings(result) -> dict:
+    data = result.model_dump(mode="json")
+    data["stats"].pop("seconds")
+    data["stats"].pop("total_seconds")
+    return data
+
+
+@pytest.mark.parametrize("name", ["tweezers", "spray_bottle"])
+def test_plan_on_several_processes_equals_the_one_process_plan(name: str, monkeypatch) -> None:
+    used = []
+    original = forked.RoundRobin.__enter__
+
+    def spy(self):
+        used.append(self.workers)
+        return original(self)
+
+    monkeypatch.setattr(forked.RoundRobin, "__enter__", spy)
+    spec = {**example_task(name), "sampling": {"num_grasps": 60}, "robustness": {"num_perturbations": 30}}
+    one = _without_timings(plan(f"example:{name}", spec, workers=1))
+    for workers in (2, 3):
+        assert _without_timings(plan(f"example:{name}", spec, workers=workers)) == one
+    assert used == [1, 2, 3]
+    assert len(one["grasps"]) > 25  # more than one chunk to share out
