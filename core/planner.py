@@ -202,6 +202,7 @@ def _evaluate_robustness(
         return robustness(ctx, c.centers[part], c.axes[part], c.approaches[part], noise[part])
 
     grasps: list[Grasp] = []
+    check_stop()
     with forked.RoundRobin(tally, len(parts), workers) as chunks:
         for k, counts in enumerate(chunks):
             grasps.extend(_grasp_models(candidates, parts[k], counts, samples))
