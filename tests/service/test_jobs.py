@@ -66,7 +66,9 @@ def test_job_streams_progress_while_running_and_its_result_equals_core_plan(clie
 
     result = client.get(f"/v1/jobs/{job['id']}/result").json()
     assert result == events[-1].data
-    assert partial == result["grasps"]  # the incremental progress grasps rebuild the final list
+    # The incremental progress grasps rebuild the final list (progress leaves base_pose to the result).
+    assert all(g["base_pose"] is None for g in partial)
+    assert partial == [{**g, "base_pose": None} for g in result["grasps"]]
     done = client.get(f"/v1/jobs/{job['id']}").json()
     assert done["status"] == "succeeded" and done["progress"] == 1.0 and done["error"] is None
     assert done["started_at"] and done["ended_at"] and done["grasps_so_far"] == len(result["grasps"])
