@@ -28,8 +28,10 @@ from typing import Any
 from rq import get_current_job
 from rq.timeouts import JobTimeoutException
 
+from core import forked
 from core.settings import get_settings
 from worker import state
+from worker.cores import plan_workers
 from worker.problem import from_exception, problem
 from worker.progress import Reporter
 from worker.store import Store
@@ -112,7 +114,10 @@ def plan_job(job_id: str, mesh_id: str, spec: dict[str, Any]) -> dict[str, Any]:
     try:
         mesh = store.load_mesh(mesh_id)
         units = store.mesh_info(mesh_id).get("units")  # an implausible size is warned in the result too
-        result = plan(mesh, spec, progress=reporter, should_stop=reporter.should_stop, units=units)
+        workers = plan_workers(r, job.origin)  # all cores when alone, one each on a full queue
+        log.info("job %s: robustness on %d process(es)", job_id, workers if forked.can_fork() else 1)
+        result = plan(mesh, spec, progress=reporter, should_stop=reporter.should_stop, units=units,
+                      workers=workers)
     except PlanCancelledError:
         if reporter.superseded:
             return _superseded(r, job_id, run_id, "the rest of the run")
