@@ -2,8 +2,9 @@
 
 Poses are grasp-like: the closing axis along a random surface normal, the centre a random
 half-width inside the surface, a random approach about the axis (so a good share collide), plus
-a set of poses far from the object. Compares the shipped checker with plain fcl (no prefilter,
-no inside test) and with the gripper as one BVH mesh. Prints a table and writes
+a set of poses far from the object. Compares the shipped checker (prefilter, compiled SAT over a
+BVH, fcl near touching) with plain fcl, one call per box (no prefilter, no inside test), and with
+the gripper as one BVH mesh. Prints a table and writes
 bench/results/bench_collision.json.
 
 Run: ``python bench/bench_collision.py``
@@ -23,7 +24,7 @@ import numpy as np
 import trimesh
 
 from core.examples import load_example
-from core.gripper import CollisionChecker, _bvh, gripper_mesh
+from core.gripper import CollisionChecker, _bvh, gripper_boxes, gripper_mesh
 from core.mesh import refine
 from core.schemas import GripperSpec
 
@@ -59,12 +60,24 @@ def far_poses(mesh: trimesh.Trimesh, n: int, seed: int = 1) -> np.ndarray:
     return poses
 
 
-def plain_fcl(checker: CollisionChecker, poses: np.ndarray) -> np.ndarray:
+def plain_fcl_objects(checker: CollisionChecker) -> tuple[fcl.CollisionObject, list]:
+    """The object as one fcl BVH and the gripper's three fcl boxes with their TCP-frame transforms."""
+    g = checker.gripper
+    boxes = gripper_boxes(g, g.max_width, checker.approach_clearance)
+    return (fcl.CollisionObject(_bvh(checker.mesh), fcl.Transform()),
+            [(fcl.CollisionObject(fcl.Box(*e), fcl.Transform()), T) for e, T in boxes])
+
+
+def plain_fcl(objects: tuple[fcl.CollisionObject, list], poses: np.ndarray) -> np.ndarray:
     """Reference: three fcl boxes per pose, no prefilter, no inside test."""
+    obj, boxes = objects
+    request = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
     out = np.zeros(len(poses), bool)
     for p, pose in enumerate(poses):
-        for b in range(3):
-            if checker._box_hits_surface(b, pose @ checker._box_transforms[b]):
+        for box, transform in boxes:
+            world = pose @ transform
+            box.setTransform(fcl.Transform(world[:3, :3], world[:3, 3]))
+            if fcl.collide(box, obj, request, fcl.CollisionResult()) > 0:
                 out[p] = True
                 break
     return out
@@ -116,7 +129,7 @@ def main() -> None:
                             ("far", far_poses(mesh, 2000))]:
             checker.collides(poses[:50])  # warm up (ray intersector for the inside test)
             shipped, t_shipped = timed(checker.collides, poses)
-            ref, t_ref = timed(plain_fcl, checker, poses)
+            ref, t_ref = timed(plain_fcl, plain_fcl_objects(checker), poses)
             bvh, t_bvh = timed(one_bvh, objects, poses)
             rows.append({
                 "mesh": label, "faces": len(mesh.faces), "poses": kind, "n": len(poses),

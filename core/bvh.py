@@ -12,7 +12,8 @@ disagree only on boxes within a hair of touching. Each box is therefore answered
 - `MISS`: every triangle lies farther than `SURE_MARGIN_M` from the box along some separating axis;
 - `HIT`: some triangle overlaps the box by more than `SURE_MARGIN_M` along every candidate axis
   (the penetration depth of a box and a triangle is attained on one of the 13 SAT axes);
-- `UNSURE`: neither; the callers ask python-fcl, so every verdict is the one fcl would give.
+- `UNSURE`: neither; the callers ask python-fcl (`TriangleBVH.fcl_overlaps`, about the few
+  triangles near the box), so every verdict is the one fcl would give.
 
 A box is ``(centre (3,), rotation (3, 3), half extents (3,))`` in the triangles' frame (metres); the
 rotation's columns are the box axes. Boxes are solid: a triangle wholly inside a box overlaps it.
@@ -49,8 +50,8 @@ LEAF_SIZE = 4
 #: is within ratio × part size (< 1e-10 m) of one of the other axes'.
 PARALLEL_RATIO = 1e-9
 
-#: Deepest BVH walk (median splits of up to 2⁶⁰ triangles need 60 levels).
-_STACK = 128
+#: Deepest BVH walk: 63 levels of Morton bits, then median splits of equal codes (≤ 60 more).
+_STACK = 256
 
 
 def available() -> bool:
@@ -62,10 +63,49 @@ def _jit(function):
     return numba.njit(cache=True, nogil=True)(function) if numba is not None else function
 
 
+def _morton(centroid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle order along a Z-order (Morton) curve through their centroids and the sorted codes."""
+    lo = centroid.min(axis=0)
+    span = np.maximum(centroid.max(axis=0) - lo, 1e-300)
+    cell = np.minimum((centroid - lo) / span * 2**21, 2**21 - 1).astype(np.uint64)  # 21 bits per axis
+    code = np.zeros(len(centroid), dtype=np.uint64)
+    for bit in range(21):
+        for axis in range(3):
+            code |= ((cell[:, axis] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit + axis)
+    order = np.argsort(code, kind="stable")
+    return order, code[order]
+
+
 @_jit
-def _build(tri_lo, tri_hi, centroid, leaf_size):
-    """Median-split BVH over triangle boxes; returns the triangle order and the node arrays."""
-    m = centroid.shape[0]
+def _split(codes, s, e):
+    """Where the Morton-sorted range [s, e) changes its highest differing bit (its median if none)."""
+    first, last = codes[s], codes[e - 1]
+    if first == last:
+        return (s + e) // 2
+    bit = np.uint64(1)
+    diff = first ^ last
+    while diff > np.uint64(1):  # the highest set bit of diff
+        diff >>= np.uint64(1)
+        bit <<= np.uint64(1)
+    low, high = s, e - 1  # codes[low] has the bit clear, codes[high] has it set
+    while high - low > 1:
+        mid = (low + high) // 2
+        if codes[mid] & bit:
+            high = mid
+        else:
+            low = mid
+    return high
+
+
+@_jit
+def _build(tri_lo, tri_hi, codes, leaf_size):
+    """BVH over triangle boxes in Morton order; each node splits its range where its codes' highest
+    differing bit changes (a linear BVH: nodes are octree-like cells, tight around their triangles).
+
+    Returns the node arrays: bounds lo, hi (k, 3), children left, right (k,) (-1 at leaves), and
+    each leaf's range start, count (k,).
+    """
+    m = tri_lo.shape[0]
     cap = 2 * m + 1
     lo = np.empty((cap, 3))
     hi = np.empty((cap, 3))
@@ -73,7 +113,6 @@ def _build(tri_lo, tri_hi, centroid, leaf_size):
     right = np.full(cap, -1, np.int64)
     start = np.zeros(cap, np.int64)
     count = np.zeros(cap, np.int64)
-    order = np.arange(m)
     stack_node = np.empty(_STACK, np.int64)
     stack_s = np.empty(_STACK, np.int64)
     stack_e = np.empty(_STACK, np.int64)
@@ -82,34 +121,23 @@ def _build(tri_lo, tri_hi, centroid, leaf_size):
     while depth > 0:
         depth -= 1
         node, s, e = stack_node[depth], stack_s[depth], stack_e[depth]
-        c_lo = np.full(3, np.inf)
-        c_hi = np.full(3, -np.inf)
         for k in range(3):
             lo[node, k] = np.inf
             hi[node, k] = -np.inf
         for t in range(s, e):
-            f = order[t]
             for k in range(3):
-                lo[node, k] = min(lo[node, k], tri_lo[f, k])
-                hi[node, k] = max(hi[node, k], tri_hi[f, k])
-                c_lo[k] = min(c_lo[k], centroid[f, k])
-                c_hi[k] = max(c_hi[k], centroid[f, k])
+                lo[node, k] = min(lo[node, k], tri_lo[t, k])
+                hi[node, k] = max(hi[node, k], tri_hi[t, k])
         if e - s <= leaf_size:
             start[node], count[node] = s, e - s
             continue
-        axis = int(np.argmax(c_hi - c_lo))
-        part = order[s:e].copy()
-        keys = np.empty(e - s)
-        for t in range(e - s):
-            keys[t] = centroid[part[t], axis]
-        order[s:e] = part[np.argsort(keys)]
-        mid = (s + e) // 2
+        mid = _split(codes, s, e)
         left[node], right[node] = nodes, nodes + 1
         stack_node[depth], stack_s[depth], stack_e[depth] = nodes + 1, mid, e
         stack_node[depth + 1], stack_s[depth + 1], stack_e[depth + 1] = nodes, s, mid
         depth += 2
         nodes += 2
-    return order, lo[:nodes].copy(), hi[:nodes].copy(), left[:nodes].copy(), right[:nodes].copy(), \
+    return lo[:nodes].copy(), hi[:nodes].copy(), left[:nodes].copy(), right[:nodes].copy(), \
         start[:nodes].copy(), count[:nodes].copy()
 
 
@@ -175,35 +203,85 @@ def _triangle_gap(tri, c, R, h, margin):
 
 
 @_jit
+def _node_apart(lo, hi, c, R, h, ext, margin):
+    """The node's bounds are farther than `margin` from the box along one of the 15 SAT axes.
+
+    World axes, the box's axes, and their cross products (the long thin palm corridor passes close
+    by many nodes that only a cross-product axis separates from it).
+    """
+    for i in range(3):
+        if lo[i] - margin > c[i] + ext[i] or hi[i] + margin < c[i] - ext[i]:
+            return True
+    t = np.empty(3)
+    e = np.empty(3)
+    for i in range(3):
+        t[i] = 0.5 * (lo[i] + hi[i]) - c[i]
+        e[i] = 0.5 * (hi[i] - lo[i])
+    for k in range(3):
+        d = R[0, k] * t[0] + R[1, k] * t[1] + R[2, k] * t[2]
+        r = h[k] + margin + abs(R[0, k]) * e[0] + abs(R[1, k]) * e[1] + abs(R[2, k]) * e[2]
+        if abs(d) > r:
+            return True
+    for i in range(3):  # axis (world i) × (box k); |axis| ≤ 1, so `margin` unscaled is conservative
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for k in range(3):
+            k1, k2 = (k + 1) % 3, (k + 2) % 3
+            d = t[i2] * R[i1, k] - t[i1] * R[i2, k]
+            r = (e[i1] * abs(R[i2, k]) + e[i2] * abs(R[i1, k]) + h[k1] * abs(R[i, k2]) + h[k2] * abs(R[i, k1])
+                 + margin)
+            if abs(d) > r:
+                return True
+    return False
+
+
+@_jit
+def _extents(R, h, ext):
+    """Half extents of the box's axis-aligned bounds, into `ext`."""
+    for i in range(3):
+        ext[i] = abs(R[i, 0]) * h[0] + abs(R[i, 1]) * h[1] + abs(R[i, 2]) * h[2]
+
+
+@_jit
+def _near(c, R, h, tris, lo, hi, left, right, start, count, margin, out):
+    """Indices of the triangles not certainly apart from one box (gap ≤ margin), into out; their count."""
+    stack = np.empty(_STACK, np.int64)
+    ext = np.empty(3)
+    _extents(R, h, ext)
+    found = 0
+    stack[0] = 0
+    depth = 1
+    while depth > 0:
+        depth -= 1
+        node = stack[depth]
+        if _node_apart(lo[node], hi[node], c, R, h, ext, margin):
+            continue
+        if left[node] < 0:
+            for t in range(start[node], start[node] + count[node]):
+                if _triangle_gap(tris[t], c, R, h, margin) <= margin:
+                    out[found] = t
+                    found += 1
+        else:
+            stack[depth] = right[node]
+            stack[depth + 1] = left[node]
+            depth += 2
+    return found
+
+
+@_jit
 def _overlap(centres, rotations, halves, tris, lo, hi, left, right, start, count, margin, out):
     """MISS / HIT / UNSURE of every box against the triangles (see the module docstring)."""
     stack = np.empty(_STACK, np.int64)
     ext = np.empty(3)
     for b in range(centres.shape[0]):
         c, R, h = centres[b], rotations[b], halves[b]
-        for i in range(3):  # half extents of the box's axis-aligned bounds
-            ext[i] = abs(R[i, 0]) * h[0] + abs(R[i, 1]) * h[1] + abs(R[i, 2]) * h[2]
+        _extents(R, h, ext)
         code = MISS
         stack[0] = 0
         depth = 1
         while depth > 0 and code != HIT:
             depth -= 1
             node = stack[depth]
-            apart = False
-            for i in range(3):
-                if lo[node, i] - margin > c[i] + ext[i] or hi[node, i] + margin < c[i] - ext[i]:
-                    apart = True
-            if not apart:  # the node's box against the box's own axes
-                for k in range(3):
-                    d = 0.0
-                    r = h[k] + margin
-                    for i in range(3):
-                        mid = 0.5 * (lo[node, i] + hi[node, i])
-                        d += R[i, k] * (mid - c[i])
-                        r += abs(R[i, k]) * 0.5 * (hi[node, i] - lo[node, i])
-                    if abs(d) > r:
-                        apart = True
-            if apart:
+            if _node_apart(lo[node], hi[node], c, R, h, ext, margin):
                 continue
             if left[node] < 0:
                 for t in range(start[node], start[node] + count[node]):
@@ -233,9 +311,11 @@ class TriangleBVH:
         if not available():
             raise RuntimeError("TriangleBVH needs numba; check available() first")
         tris = np.ascontiguousarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
-        order, *nodes = _build(tris.min(axis=1), tris.max(axis=1), tris.mean(axis=1), LEAF_SIZE)
+        order, codes = np.zeros(0, np.int64), np.zeros(0, np.uint64)
+        if len(tris):
+            order, codes = _morton(tris.mean(axis=1))
         self._tris = np.ascontiguousarray(tris[order])
-        self._nodes = nodes  # lo, hi, left, right, start, count
+        self._nodes = _build(self._tris.min(axis=1), self._tris.max(axis=1), codes, LEAF_SIZE)
 
     def overlap(self, centres: np.ndarray, rotations: np.ndarray, halves: np.ndarray) -> np.ndarray:
         """Overlap of n solid boxes with the triangles.
@@ -266,8 +346,38 @@ class TriangleBVH:
         return out
 
 
+    def fcl_overlaps(self, centre: np.ndarray, rotation: np.ndarray, half: np.ndarray) -> bool:
+        """python-fcl's verdict for one box, asked about the triangles not certainly apart from it.
+
+        fcl's answer for a mesh is whether any of its triangles meets the box; a triangle farther
+        than `SURE_MARGIN_M` along a separating axis is one fcl also finds apart (the premise of
+        `MISS`), so the answer over the near triangles is fcl's answer over all of them, for the
+        cost of a tiny model instead of a BVH of the whole mesh.
+        """
+        import fcl
+
+        c = np.ascontiguousarray(centre, dtype=np.float64)
+        R = np.ascontiguousarray(rotation, dtype=np.float64)
+        h = np.ascontiguousarray(half, dtype=np.float64)
+        index = np.empty(len(self._tris), np.int64)
+        found = _near(c, R, h, self._tris, *self._nodes, SURE_MARGIN_M, index)
+        if not found:
+            return False
+        near = self._tris[index[:found]]
+        model = fcl.BVHModel()
+        model.beginModel(3 * found, found)
+        model.addSubModel(near.reshape(-1, 3), np.arange(3 * found).reshape(-1, 3))
+        model.endModel()
+        box = fcl.CollisionObject(fcl.Box(*(2 * h)), fcl.Transform(R, c))
+        target = fcl.CollisionObject(model, fcl.Transform())
+        request = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
+        return fcl.collide(box, target, request, fcl.CollisionResult()) > 0
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels now, e.g. before a worker forks."""
     if available():
         tri = np.array([[[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]] * 5)
-        TriangleBVH(tri).overlap(np.zeros((1, 3)), np.eye(3), np.ones(3))
+        bvh = TriangleBVH(tri)
+        bvh.overlap(np.zeros((1, 3)), np.eye(3), np.ones(3))
+        bvh.fcl_overlaps(np.zeros(3), np.eye(3), np.ones(3))

@@ -520,6 +520,8 @@ class StayOutZone:
 
     def _fcl_touches(self, rotation: np.ndarray, centre: np.ndarray, extents: np.ndarray) -> bool:
         """python-fcl's verdict for one slab (a solid box) against the stay-out faces."""
+        if self._sat is not None:  # only the faces near the slab matter
+            return self._sat.fcl_overlaps(centre, rotation, extents / 2)
         with self._fcl_lock:  # one thread at a time through fcl's shared zone model
             if self._zone is None:
                 corners = np.arange(3 * len(self.faces)).reshape(-1, 3)

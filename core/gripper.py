@@ -222,7 +222,7 @@ class CollisionChecker:
         hit = np.zeros(n, dtype=bool)
         hit[pose[code == bvh.HIT]] = True
         for q in np.flatnonzero(code == bvh.UNSURE):  # near touching (or no numba): fcl decides
-            if not hit[pose[q]] and self._box_hits_surface(box[q], world[pose[q], box[q]]):
+            if not hit[pose[q]] and self._fcl_hits_surface(box[q], world[pose[q], box[q]]):
                 hit[pose[q]] = True
         unresolved = near & ~hit[:, None]  # every near box of a pose whose boxes all missed
         if self._closed and unresolved.any():
@@ -236,13 +236,16 @@ class CollisionChecker:
         gap = np.maximum(self._lo - centres, 0.0) + np.maximum(centres - self._hi, 0.0)
         return np.linalg.norm(gap, axis=-1) <= self._box_radii + PREFILTER_MARGIN_M
 
-    def _box_hits_surface(self, b: int, transform: np.ndarray) -> bool:
+    def _fcl_hits_surface(self, b: int, transform: np.ndarray) -> bool:
+        """python-fcl's verdict for gripper box b at `transform` (4, 4) against the object."""
+        self.stats["fcl_calls"] += 1
+        if self._sat is not None:  # only the triangles near the box matter
+            return self._sat.fcl_overlaps(transform[:3, 3], transform[:3, :3], self._box_halves[b])
         with self._fcl_lock:  # the fcl objects are shared and mutated: one thread at a time
             if self._object is None:
                 self._object = fcl.CollisionObject(_bvh(self.mesh), fcl.Transform())
             box = self._boxes[b]
             box.setTransform(fcl.Transform(transform[:3, :3], transform[:3, 3]))
-            self.stats["fcl_calls"] += 1
             return fcl.collide(box, self._object, self._request, fcl.CollisionResult()) > 0
 
     def _boxes_inside(self, world: np.ndarray, unresolved: np.ndarray) -> np.ndarray:
