@@ -37,6 +37,18 @@ from api.client import (
 from api.models import JobStatus, MeshInfo
 from core.schemas import PlanResult, TaskSpec
 
+
+def run_async(coro):
+    """Run a coroutine to its end on a fresh event loop in a thread of its own.
+
+    The e2e tests' Playwright (sync API) keeps an event loop running in the main thread for the
+    whole session, where `asyncio.run` refuses to start another.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        return pool.submit(asyncio.run, coro).result()
+
 pytestmark = pytest.mark.service
 
 README = REPO / "README.md"
@@ -118,7 +130,7 @@ def test_async_client_plans_an_example_task_with_the_same_methods(service):
             job = await tg.submit(spec)  # the same task: the same, finished job
             return result, seen, job, await tg.result(job.id)
 
-    result, seen, job, again = asyncio.run(run())
+    result, seen, job, again = run_async(run())
     assert job.status == "succeeded" and again == result
     assert result.spec.mesh_id == job.mesh_id and result.spec.sampling.seed == 102
     assert isinstance(seen[0], StatusEvent) and isinstance(seen[-1], ResultEvent)
@@ -150,7 +162,7 @@ def test_a_404_and_a_422_problem_are_raised_as_problem_error(tg):
                 await atg.submit({"mesh_id": "f" * 64})
             return caught.value
 
-    err = asyncio.run(unknown_mesh())
+    err = run_async(unknown_mesh())
     assert err.status == 422 and [e["field"] for e in err.errors] == ["mesh_id"]
 
 
@@ -187,7 +199,7 @@ def test_cancel_ends_the_event_stream_and_wait_raises_the_409(tg):
         async with AsyncClient(tg.base_url) as atg:
             return await atg.cancel(job.id)
 
-    assert asyncio.run(cancel_again()).status == "canceled"  # idempotent
+    assert run_async(cancel_again()).status == "canceled"  # idempotent
 
 
 # ---------------------------------------------------------------------------------------------
@@ -207,7 +219,7 @@ def test_events_reopened_after_an_event_id_bring_exactly_the_rest(tg):
         async with AsyncClient(tg.base_url) as atg:
             return [e async for e in atg.events(job.id, last_event_id=full[1].event_id)]
 
-    assert summary(asyncio.run(rest())) == summary(full[2:])
+    assert summary(run_async(rest())) == summary(full[2:])
     assert list(tg.events(job.id, last_event_id=full[-1].event_id)) == []  # nothing after the end
 
 
@@ -286,7 +298,7 @@ def test_a_cut_event_stream_resumes_with_last_event_id_and_loses_nothing(tg, ser
             async def read() -> list:
                 async with AsyncClient(url) as via_proxy:
                     return [e async for e in via_proxy.events(job.id, timeout=120)]
-            got = asyncio.run(read())
+            got = run_async(read())
     finally:
         proxy.close()
     full = list(tg.events(job.id))
@@ -347,7 +359,7 @@ def test_export_returns_each_format_with_its_options_and_saves_under_the_servers
         async with AsyncClient(tg.base_url) as atg:
             return await atg.export(job.id, "csv", top=2, frame_id="table", path=tmp_path / "a.csv")
 
-    assert asyncio.run(export_async()) == table == (tmp_path / "a.csv").read_bytes()
+    assert run_async(export_async()) == table == (tmp_path / "a.csv").read_bytes()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -392,7 +404,7 @@ def test_api_key_is_sent_on_every_call_including_the_event_stream(keyed):
         async with AsyncClient(keyed.base_url, api_key=KEY) as atg:
             return await atg.wait(job.id, timeout=60)
 
-    assert asyncio.run(run()) == events[-1].result
+    assert run_async(run()) == events[-1].result
 
 
 # ---------------------------------------------------------------------------------------------
