@@ -55,6 +55,8 @@ def canonical_spec_json(spec: TaskSpec) -> str:
         for name in names:
             if data[section].get(name, ...) is None:
                 del data[section][name]
+    if data.get("verify", ...) is None:  # added after the first release, like the fields above
+        del data["verify"]
     return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 

@@ -56,6 +56,7 @@ def plan(
     should_stop: Callable[[], bool] | None = None,
     units: str | None = None,
     workers: int | None = None,
+    sim_cache_dir: str | os.PathLike | None = None,
 ) -> PlanResult:
     """Plan parallel-jaw grasps ranked by their robustness at doing the task.
 
@@ -78,6 +79,8 @@ def plan(
         Processes the robustness stage (the bulk of the work) is shared out over; default
         ``TASKGRASP_PLAN_WORKERS``, whose default 0 means one per core. The result does not depend
         on it.
+    sim_cache_dir : path, optional
+        With ``spec.verify``: where convex decompositions are cached (`core.verify`).
 
     Returns
     -------
@@ -88,6 +91,8 @@ def plan(
     spec = spec if isinstance(spec, TaskSpec) else TaskSpec.model_validate(spec or {})
     seconds: dict[str, float] = {}
     report = progress or (lambda stage, fraction, grasps: None)
+    if spec.verify is not None:  # planning takes the first part of the bar, verifying the rest
+        report = _scaled(report, _PLAN_SHARE_WITH_VERIFY)
 
     def check_stop() -> None:
         if should_stop is not None and should_stop():
@@ -116,10 +121,15 @@ def plan(
     grasps = _evaluate_robustness(ctx, candidates, rng, report, check_stop, _workers(workers))
     seconds["robustness"] = time.perf_counter() - clock
     grasps.sort(key=lambda g: -g.quality)  # stable: ties keep sampling order
+    if spec.verify is not None and grasps:
+        clock = time.perf_counter()
+        grasps = _verify_stage(ctx, grasps, report, check_stop, sim_cache_dir)
+        seconds["verifying"] = time.perf_counter() - clock
     report("done", 1.0, grasps)
 
     return PlanResult(
         grasps=grasps,
+        order="sim" if spec.verify is not None and spec.verify.rerank else "quality",
         object=ctx.info,
         stats=Stats(
             candidates_sampled=candidates.sampled,
@@ -135,6 +145,33 @@ def plan(
         warnings=ctx.warnings,
         version=__version__,
     )
+
+
+#: Share of the progress bar given to planning when the verify stage follows.
+_PLAN_SHARE_WITH_VERIFY = 0.5
+
+
+def _scaled(report: ProgressFn, share: float) -> ProgressFn:
+    """`report` with every stage but ``verifying`` and ``done`` squeezed into [0, share]."""
+    def scaled(stage: str, fraction: float, grasps: list[Grasp]) -> None:
+        keep = stage in ("verifying", "done")
+        report(stage, fraction if keep else share * fraction, grasps)
+    return scaled
+
+
+def _verify_stage(ctx: PlanContext, grasps: list[Grasp], report: ProgressFn, check_stop: Callable[[], None],
+                  cache_dir: str | os.PathLike | None) -> list[Grasp]:
+    """Run `core.verify.verify` (imported only here: mujoco and coacd load only when asked)."""
+    from core.verify import verify
+
+    share = _PLAN_SHARE_WITH_VERIFY
+    report("verifying", share, list(grasps))
+    verified, timing = verify(
+        ctx, grasps, cache_dir,
+        lambda f, done: report("verifying", share + (1 - share) * f, done + grasps[len(done):]), check_stop)
+    log.info("verify: decomposition %.2f s, %.1f ms per trial", timing["decompose"],
+             1e3 * timing["per_trial"])
+    return verified
 
 
 def cpu_count() -> int:

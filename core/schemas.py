@@ -261,6 +261,36 @@ class RobustnessSpec(StrictModel):
     sigma_friction: float = Field(default=0.1, ge=0, le=2.0, description="Friction coefficient μ.")
 
 
+class VerifySpec(StrictModel):
+    """Physics verification of the top grasps in MuJoCo (off unless given; see the README).
+
+    Each trial draws a perturbation as the robustness stage does, closes the pads at
+    `closing_speed` with gravity off, settles, ramps gravity and the task disturbance in over
+    `ramp_time` and holds them for `hold_time`.
+    """
+
+    top_k: int = Field(default=10, ge=1, le=100, description="Best grasps (by r) to simulate.")
+    trials: int = Field(default=10, ge=1, le=200, description="Perturbed trials per grasp.")
+    rerank: bool = Field(default=False, description="Order the verified grasps by simulated success "
+                         "(ties by r) ahead of the rest; false: keep the order by r.")
+    timestep: float = Field(default=0.001, ge=1e-4, le=0.002, description="Simulation time step, s "
+                            "(1 ms reproduces Coulomb thresholds; at 2 ms static friction creeps).")
+    closing_speed: float = Field(default=0.05, gt=0, le=1.0, description="Pad closing speed, m/s.")
+    settle_time: float = Field(default=0.1, ge=0, le=2.0,
+                               description="Time the closed pads squeeze before the load comes, s.")
+    ramp_time: float = Field(default=0.2, ge=0, le=2.0,
+                             description="Time over which gravity and the task wrench ramp in, s.")
+    hold_time: float = Field(default=0.3, gt=0, le=5.0, description="Time the full load is held, s.")
+    slip_distance: float = Field(default=0.005, gt=0, le=0.1, description="Object motion relative to "
+                                 "the hand after closing beyond which a trial `slipped`, m.")
+    max_rotation: float = Field(default=0.1, gt=0, le=3.14, description="Object rotation relative to the "
+                                "hand after closing beyond which a trial `rotated`, rad.")
+    closing_shift: float = Field(default=0.005, gt=0, le=0.1, description="Object motion while the pads "
+                                 "close beyond which a trial `moved_while_closing`, m.")
+    closing_rotation: float = Field(default=0.1, gt=0, le=3.14, description="Object rotation while the "
+                                    "pads close beyond which a trial `moved_while_closing`, rad.")
+
+
 class TaskSpec(StrictModel):
     """A task: the mesh, faces the gripper must not touch, and the wrench the task needs."""
 
@@ -294,6 +324,9 @@ class TaskSpec(StrictModel):
     gripper: GripperSpec = Field(default_factory=GripperSpec)
     sampling: SamplingSpec = Field(default_factory=SamplingSpec)
     robustness: RobustnessSpec = Field(default_factory=RobustnessSpec)
+    verify: VerifySpec | None = Field(
+        default=None, description="Simulate the top grasps in MuJoCo (slower); null: off."
+    )
 
     @field_validator("stay_out_faces")
     @classmethod
@@ -317,6 +350,31 @@ class Failures(StrictModel):
     no_contact: int = Field(
         default=0, ge=0, description="A jaw meets nothing, or the width is outside the stroke."
     )
+
+
+class SimOutcomes(StrictModel):
+    """Simulated trials by outcome (each trial counted once, first failure wins)."""
+
+    held: int = Field(default=0, ge=0, description="The object stayed within the slip and rotation limits.")
+    slipped: int = Field(default=0, ge=0, description="It moved more than `verify.slip_distance` in the "
+                         "hand.")
+    rotated: int = Field(default=0, ge=0, description="It turned more than `verify.max_rotation` in the "
+                         "hand.")
+    moved_while_closing: int = Field(default=0, ge=0, description="The closing pads pushed it more than "
+                                     "`verify.closing_shift` / `verify.closing_rotation`.")
+    missed: int = Field(default=0, ge=0, description="A pad closed on nothing.")
+    stay_out_touched: int = Field(default=0, ge=0, description="A pad touched a stay-out face.")
+
+
+class SimResult(StrictModel):
+    """A grasp's physics verification."""
+
+    success_rate: float = Field(ge=0, le=1, description="Fraction of trials `held`.")
+    ci: tuple[float, float] = Field(description="95 % Wilson interval of `success_rate`.")
+    trials: int = Field(ge=1, description="Trials run.")
+    outcomes: SimOutcomes
+    width: float | None = Field(default=None, description="Mean simulated pad opening once closed, m "
+                                "(trials whose pads closed on the object); null: none did.")
 
 
 class Grasp(StrictModel):
@@ -344,6 +402,8 @@ class Grasp(StrictModel):
     quality: float = Field(ge=0, le=1, description="Robustness r: fraction of perturbations that succeed.")
     quality_ci: tuple[float, float] = Field(description="95 % Wilson interval for r.")
     failures: Failures = Field(description="Perturbations lost, by reason.")
+    sim: SimResult | None = Field(default=None, description="Physics verification (when `verify` "
+                                  "is set and the grasp is among its top_k); null otherwise.")
 
 
 class ObjectInfo(StrictModel):
@@ -396,7 +456,10 @@ class ResultFrames(StrictModel):
 class PlanResult(StrictModel):
     """Grasps ranked by robustness for one mesh and task."""
 
-    grasps: list[Grasp] = Field(description="Grasps sorted by `quality`, best first.")
+    grasps: list[Grasp] = Field(description="Grasps sorted by `quality`, best first (but see `order`).")
+    order: Literal["quality", "sim"] = Field(
+        default="quality", description="How `grasps` are ordered: `quality` (r, best first) or `sim` "
+        "(with `verify.rerank`: the verified grasps by simulated success, ties by r, then the rest by r).")
     object: ObjectInfo
     stats: Stats
     spec: TaskSpec = Field(description="The normalised spec actually used, defaults filled in.")

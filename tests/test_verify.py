@@ -1,0 +1,120 @@
+"""Physics verification (core/verify.py, core/sim/): known answers in MuJoCo.
+
+A 40 × 60 × 60 mm box pinched across its 40 mm dimension by pads fully on its faces, gravity off.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from core import plan
+from core.schemas import GripperSpec, VerifySpec
+from core.sim.scene import build_scene
+from core.sim.trial import Trial, run_trial
+
+BOX = trimesh.creation.box((0.04, 0.06, 0.06))
+MASS = 0.1
+#: A short stroke (open 45 mm) keeps the closing phase short.
+GRIPPER = dict(max_width=0.045, min_width=0.0)
+
+
+def _scene(force: float, dt: float = 1e-3):
+    gripper = GripperSpec(force_limit=force, **GRIPPER)
+    verify = VerifySpec(timestep=dt, hold_time=0.2)
+    inertia = BOX.moment_inertia * MASS / BOX.mass
+    return build_scene([BOX.vertices], MASS, np.zeros(3), inertia, gripper, verify), gripper, verify
+
+
+def _trial(mu: float, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0)) -> Trial:
+    return Trial(hand=np.eye(4), object_rotation=np.eye(3), object_shift=np.zeros(3), mu=mu,
+                 gravity=np.zeros(3), force=np.array(force), point=np.zeros(3), torque=np.array(torque))
+
+
+def _outcome(scene, gripper, verify, trial, stay_out=None) -> str:
+    return run_trial(scene, trial, verify, np.zeros(3), gripper.max_width, stay_out).outcome
+
+
+@pytest.mark.parametrize("dt", [1e-3, 5e-4])
+@pytest.mark.parametrize("grip", [20.0, 100.0])
+@pytest.mark.parametrize("mu", [0.3, 0.8])
+def test_box_pinch_holds_sideways_force_up_to_two_mu_f_and_slips_above(mu, grip, dt):
+    scene, gripper, verify = _scene(grip, dt)
+    limit = 2 * mu * grip
+    assert _outcome(scene, gripper, verify, _trial(mu, force=(0, 0, 0.98 * limit))) == "held"
+    assert _outcome(scene, gripper, verify, _trial(mu, force=(0, 0, 1.02 * limit))) == "slipped"
+    assert _outcome(scene, gripper, verify, _trial(mu, force=(0, 0.98 * limit, 0))) == "held"
+    assert _outcome(scene, gripper, verify, _trial(mu, force=(0, 1.02 * limit, 0))) == "slipped"
+
+
+def _torsion_limit(scene, mu: float, grip: float) -> float:
+    """MuJoCo's limit for a torque about the jaw axis: each pad touches at the 4 corners of its
+    face (checked), each carrying F/4 on an elliptic cone with sliding μ and torsion μ·ρ, so a
+    contact at distance r from the axis resists at most (F/4)·μ·√(r² + ρ²) (the cone's support
+    along the twist's contact velocities (ωr, ω))."""
+    d = scene.data
+    points = np.array([d.contact[i].pos for i in range(d.ncon)])
+    assert len(points) == 8 and np.allclose(np.abs(points[:, 1:]), [0.011, 0.01875], atol=2e-4)
+    r = np.hypot(points[:, 1], points[:, 2])
+    return float(np.sum(grip / 4 * mu * np.sqrt(r**2 + scene.torsion_radius**2)))
+
+
+@pytest.mark.parametrize("mu", [0.3, 0.8])
+def test_box_pinch_resists_torque_about_jaw_axis_up_to_the_patch_torsion_limit(mu):
+    scene, gripper, verify = _scene(50.0)
+    assert _outcome(scene, gripper, verify, _trial(mu)) == "held"
+    limit = _torsion_limit(scene, mu, 50.0)
+    assert _outcome(scene, gripper, verify, _trial(mu, torque=(0.98 * limit, 0, 0))) == "held"
+    assert _outcome(scene, gripper, verify, _trial(mu, torque=(1.02 * limit, 0, 0))) == "rotated"
+
+
+def test_stay_out_face_under_a_pad_is_reported():
+    scene, gripper, verify = _scene(50.0)
+    normals = BOX.face_normals
+    pad = (gripper.finger_width, gripper.finger_depth)
+    under_pad = normals[:, 0] > 0.9  # the +X face, where pad 2 presses
+    beside = normals[:, 1] > 0.9     # the +Y face, no pad on it
+    assert _outcome(scene, gripper, verify, _trial(0.5), (BOX, under_pad, pad)) == "stay_out_touched"
+    assert _outcome(scene, gripper, verify, _trial(0.5), (BOX, beside, pad)) == "held"
+
+
+def test_pads_closing_on_nothing_is_a_miss():
+    scene, gripper, verify = _scene(50.0)
+    far = _trial(0.5)
+    far.hand = np.eye(4)
+    far.hand[:3, 3] = (0.0, 0.2, 0.0)
+    assert _outcome(scene, gripper, verify, far) == "missed"
+
+
+SPEC = {"sampling": {"num_grasps": 6}, "robustness": {"num_perturbations": 5},
+        "verify": {"top_k": 2, "trials": 3}}
+
+
+def test_verified_plan_is_the_same_bit_for_bit_and_reranks_on_request(tmp_path):
+    first = plan("example:spray_bottle", SPEC, workers=1, sim_cache_dir=tmp_path)
+    again = plan("example:spray_bottle", SPEC, workers=1, sim_cache_dir=tmp_path)  # cached parts
+    assert list(tmp_path.glob("*.coacd.npz"))
+    dump = lambda r: r.model_dump_json(exclude={"stats"})  # noqa: E731
+    assert dump(first) == dump(again)
+    assert first.order == "quality"
+    assert [g.sim is not None for g in first.grasps] == [True, True] + [False] * (len(first.grasps) - 2)
+    sim = first.grasps[0].sim
+    assert sim.trials == 3 and sum(sim.outcomes.model_dump().values()) == 3
+    assert sim.width is None or abs(sim.width - first.grasps[0].width) < 0.005
+    reranked = plan("example:spray_bottle", {**SPEC, "verify": {**SPEC["verify"], "rerank": True}},
+                    workers=1, sim_cache_dir=tmp_path)
+    assert reranked.order == "sim"
+    rates = [(g.sim.success_rate, g.quality) for g in reranked.grasps[:2]]
+    assert rates == sorted(rates, reverse=True)
+
+
+def test_unverified_plan_does_not_import_mujoco():
+    import subprocess
+    import sys
+
+    code = ("import sys; from core import plan; plan('example:key', {'sampling': {'num_grasps': 3}, "
+            "'robustness': {'num_perturbations': 2}}, workers=1); "
+            "print('mujoco' in sys.modules or 'coacd' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "False"
