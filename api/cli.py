@@ -27,7 +27,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         log.error("invalid export option: %s", err)
         return 2
     try:
-        spec = TaskSpec.model_validate(json.loads(Path(args.task).read_text()) if args.task else {})
+        task = json.loads(Path(args.task).read_text()) if args.task else {}
+        spec = TaskSpec.model_validate(_with_verify(task, args))
         mesh = load_mesh(args.mesh, units=args.units)
         if args.max_edge_mm is not None:
             mesh = _subdivide(mesh, args.max_edge_mm)
@@ -46,7 +47,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             bar.update(round(100 * fraction) - bar.n)
 
         try:
-            result = plan(mesh, spec, progress=progress, units=args.units)
+            result = plan(mesh, spec, progress=progress, units=args.units, sim_cache_dir=_sim_cache_dir())
         except TaskgraspError as err:
             log.error("%s", err)
             return 2
@@ -70,6 +71,25 @@ BINARY_MEDIA_TYPES = ("application/x-hdf5", "application/x-npz")
 #: `plan` flags that are export options, by ExportOptions field.
 _EXPORT_FLAGS = {"frame_id": "--frame-id", "object_pose": "--object-pose", "top": "--top",
                  "min_quality": "--min-quality"}
+
+
+def _with_verify(task: dict, args: argparse.Namespace) -> dict:
+    """The task JSON with ``verify`` set from ``--verify [--verify-top-k N --verify-trials M]``
+    (either count alone implies ``--verify``)."""
+    if not (args.verify or args.verify_top_k is not None or args.verify_trials is not None):
+        return task
+    verify = dict(task.get("verify") or {})
+    for name in ("top_k", "trials"):
+        if getattr(args, f"verify_{name}") is not None:
+            verify[name] = getattr(args, f"verify_{name}")
+    return {**task, "verify": verify}
+
+
+def _sim_cache_dir() -> Path:
+    """Where the CLI caches convex decompositions: $XDG_CACHE_HOME/taskgrasp (~/.cache/taskgrasp)."""
+    import os
+
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "taskgrasp" / "coacd"
 
 
 def _export_options(args: argparse.Namespace):  # -> core.export.ExportOptions | None
@@ -168,6 +188,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--object-pose", metavar="X,Y,Z,QX,QY,QZ,QW",
                    help="the object's pose in the world frame (or 16 numbers, a row-major 4x4): "
                         "exported poses are in that frame")
+    p.add_argument("--verify", action="store_true",
+                   help="simulate the best grasps in MuJoCo (TaskSpec.verify; default 10 grasps x 10 trials)")
+    p.add_argument("--verify-top-k", type=int, metavar="N", help="with --verify: grasps to simulate")
+    p.add_argument("--verify-trials", type=int, metavar="M", help="with --verify: trials per grasp")
     p.add_argument("--top", type=int, help="export only the N best grasps")
     p.add_argument("--min-quality", type=float, help="export only grasps with quality >= this")
     p.set_defaults(func=_cmd_plan)

@@ -97,6 +97,12 @@ def check_spec_limits(spec: TaskSpec, settings: Settings) -> None:
         msg = (f"max_iterations = {spec.sampling.max_iterations} is more than this server's limit of "
                f"{settings.max_sampling_iterations} (TASKGRASP_MAX_SAMPLING_ITERATIONS)")
         errors.append(field_error(["body", "sampling", "max_iterations"], msg, "too_much_work"))
+    if spec.verify is not None and spec.verify.top_k * spec.verify.trials > settings.max_sim_trials:
+        top_k, trials = spec.verify.top_k, spec.verify.trials
+        msg = (f"verify.top_k × verify.trials = {top_k} × {trials} = {top_k * trials} simulated trials, more "
+               f"than this server's limit of {settings.max_sim_trials} (TASKGRASP_MAX_SIM_TRIALS)")
+        errors += [field_error(["body", "verify", "top_k"], msg, "too_much_work"),
+                   field_error(["body", "verify", "trials"], msg, "too_much_work")]
     if errors:
         raise validation_error(errors, "the task asks for more work than one job may take: "
                                + "; ".join(dict.fromkeys(e["msg"] for e in errors)))

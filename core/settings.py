@@ -53,6 +53,10 @@ class Settings(BaseSettings):
         default=100_000, ge=1,
         description="Largest sampling.num_grasps × robustness.num_perturbations of one job (422 beyond).",
     )
+    max_sim_trials: int = Field(
+        default=1000, ge=1,
+        description="Largest verify.top_k × verify.trials of one job (simulated trials, 422 beyond).",
+    )
     max_sampling_iterations: int = Field(
         default=20_000, ge=1, description="Largest sampling.max_iterations of one job (422 beyond)."
     )

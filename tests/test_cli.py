@@ -30,6 +30,25 @@ def test_plan_writes_a_valid_result_and_shows_progress(tmp_path):
     assert result.object.bounds[1][2] == 0.05  # mm → m
 
 
+def test_plan_with_verify_simulates_the_top_grasps(tmp_path):
+    mesh = tmp_path / "part.stl"
+    trimesh.creation.box(extents=(40, 50, 100)).export(mesh)
+    task = tmp_path / "task.json"
+    task.write_text(json.dumps({"sampling": {"num_grasps": 4}, "robustness": {"num_perturbations": 4}}))
+    out = tmp_path / "result.json"
+    args = ["plan", str(mesh), "--task", str(task), "--units", "mm", "--out", str(out),
+            "--verify", "--verify-top-k", "2", "--verify-trials", "2"]
+    proc = subprocess.run([sys.executable, "-m", "api.cli", *args],
+                          capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache")})
+    assert proc.returncode == 0, proc.stderr
+    assert "verifying" in proc.stderr
+    result = PlanResult.model_validate_json(out.read_text())
+    assert result.spec.verify.top_k == 2 and result.spec.verify.trials == 2
+    assert [g.sim is not None for g in result.grasps] == [True, True, False, False]
+    assert result.grasps[0].sim.trials == 2
+
+
 def test_plan_of_an_example_prints_json_to_stdout():
     proc = run("plan", "example:tweezers")
     assert proc.returncode == 0, proc.stderr

@@ -117,7 +117,7 @@ def plan_job(job_id: str, mesh_id: str, spec: dict[str, Any]) -> dict[str, Any]:
         workers = plan_workers(r, job.origin)  # all cores when alone, one each on a full queue
         log.info("job %s: robustness on %d process(es)", job_id, workers if forked.can_fork() else 1)
         result = plan(mesh, spec, progress=reporter, should_stop=reporter.should_stop, units=units,
-                      workers=workers)
+                      workers=workers, sim_cache_dir=store.mesh_dir(mesh_id))  # coacd parts by the mesh
     except PlanCancelledError:
         if reporter.superseded:
             return _superseded(r, job_id, run_id, "the rest of the run")

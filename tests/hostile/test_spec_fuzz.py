@@ -116,7 +116,8 @@ def expected_valid(text: str, mesh_id: str) -> bool:
     default = {name: field.default for name, field in Settings.model_fields.items()}
     return (spec.mesh_id == mesh_id and all(f < BOX_FACES for f in spec.stay_out_faces)
             and spec.sampling.num_grasps * spec.robustness.num_perturbations <= default["max_evaluations"]
-            and spec.sampling.max_iterations <= default["max_sampling_iterations"])
+            and spec.sampling.max_iterations <= default["max_sampling_iterations"]
+            and (spec.verify is None or spec.verify.top_k * spec.verify.trials <= default["max_sim_trials"]))
 
 
 @pytest.fixture(scope="module")
