@@ -43,6 +43,8 @@ from typing import Any
 
 import numpy as np
 
+from core import qp_compiled
+
 log = logging.getLogger(__name__)
 
 #: Whitened-FISTA iterations between two certificate checks (a check costs about two iterations).
@@ -55,6 +57,10 @@ FISTA_ITER = 60
 #: past that the active set (a step costs about 3 FISTA iterations, a warm start needs ~4 steps)
 #: settles the rest for less. 0.1 to 0.4 measure alike on synthetic and planner batches.
 FISTA_MIN_GAIN = 0.2
+#: Most iterations of the compiled FISTA phase (`core.qp_compiled`) per instance: an instance runs
+#: only until its verdict is certified, so the cap bounds the work on the hard (near-boundary) ones,
+#: which the active-set method then settles.
+COMPILED_FISTA_ITER = 90
 #: Start the active set from the WARM_COLUMNS largest entries of the best FISTA point instead of
 #: from μ = 0: about half the steps. More columns than d risk a dependent free set (inexact EQP).
 WARM_START = True
@@ -549,8 +555,15 @@ def _active_set(
     log.debug("active set: %d instances still open after %d steps", act.size, max_steps)
 
 
-def _iterate(batch: _Batch, done: Done, fista_iter: int, as_steps: int, trust_kkt: bool = False) -> _State:
+def _iterate(
+    batch: _Batch, done: Done, fista_iter: int, as_steps: int, trust_kkt: bool = False,
+    eps_n: np.ndarray | None = None,
+) -> _State:
     """Certify at μ = 0, then whitened FISTA, then the active-set method, on what stays open.
+
+    With `eps_n` (the verdict test of `resists`, normalised ε per instance) the FISTA phase is the
+    compiled one of `core.qp_compiled` when numba is there: each instance on its own until its
+    verdict is certified or `COMPILED_FISTA_ITER` iterations are spent.
 
     Works through the batch in equal blocks of at most BLOCK instances, so each block's working
     arrays stay in cache (50 000 instances at once run ~1.2× slower per instance), while blocks
@@ -571,7 +584,12 @@ def _iterate(batch: _Batch, done: Done, fista_iter: int, as_steps: int, trust_kk
         def done_part(up: np.ndarray, lo: np.ndarray, index: np.ndarray, start: int = start) -> np.ndarray:
             return done(up, lo, index + start)
 
-        _fista(part, view, done_part, fista_iter)
+        if eps_n is not None and qp_compiled.available() and fista_iter > 0:
+            qp_compiled.fista(part.A, part.y, view.mu, view.upper, view.lower, view.resolved,
+                              np.ascontiguousarray(eps_n[start:stop]), part.G, part.K, CHUNK,
+                              min(fista_iter, COMPILED_FISTA_ITER), MARGIN, WHITEN_RIDGE)
+        else:
+            _fista(part, view, done_part, fista_iter)
         # Warm from the FISTA point (half the steps), then cold from μ = 0 for the few a warm free
         # set left inexact (nearly dependent columns): the cold start keeps them independent.
         _active_set(part, view, done_part, as_steps, trust_kkt, warm=WARM_START)
@@ -725,7 +743,8 @@ def resists_detail(
         certified = (up + MARGIN < e) | (lo - MARGIN >= e)
         return certified if residual_tol is None else certified & (up - lo <= residual_tol)
 
-    state = _iterate(batch, done, fista_iter, max_iter)
+    compiled = eps_n if residual_tol is None else None  # the compiled phase tests the verdict only
+    state = _iterate(batch, done, fista_iter, max_iter, eps_n=compiled)
     open_ = np.flatnonzero(~state.resolved)
     verdict = state.upper + MARGIN < eps_n
     if open_.size:

@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from core import qp
+from core import qp, qp_compiled
 
 EPS = 1e-3
 
@@ -246,3 +246,41 @@ def test_solution_is_feasible_and_lower_bound_never_exceeds_optimum(problem: tup
         ref, _ = qp.reference_solve(A[i], y[i], groups, cap[i])
         assert sol.lower[i] <= ref + 1e-7 * max(scale[i], 1e-300)
         assert sol.residual[i] <= ref + 1e-6 * scale[i] + 1e-4 * ref
+
+
+# --------------------------------------------------------------------------------------------
+# The compiled FISTA phase (core.qp_compiled) against the numpy one
+# --------------------------------------------------------------------------------------------
+
+needs_numba = pytest.mark.skipif(not qp_compiled.available(), reason="numba is not installed")
+
+
+@needs_numba
+def test_compiled_phase_gives_the_numpy_phases_verdicts(realistic: dict, monkeypatch) -> None:
+    groups = realistic["groups"]
+    compiled = [qp.resists(c["A"], c["y"], groups, c["cap"], EPS)[0] for c in realistic["cases"]]
+    monkeypatch.setattr(qp_compiled, "available", lambda: False)
+    numpy_phase = [qp.resists(c["A"], c["y"], groups, c["cap"], EPS)[0] for c in realistic["cases"]]
+    for a, b in zip(compiled, numpy_phase, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@needs_numba
+def test_compiled_phase_alone_certifies_reference_verdicts(realistic: dict) -> None:
+    case = realistic["cases"][0]  # 800 six-row problems; no active set: the rest go to Clarabel
+    out = qp.resists_detail(case["A"], case["y"], realistic["groups"], 1.0, EPS, max_iter=0)
+    decided = np.abs(case["ref"] - EPS) > 1e-6 * case["scale"]
+    assert np.array_equal(out.resists[decided], (case["ref"] < EPS)[decided])
+    assert np.all(out.lower <= out.residual)
+    assert out.fallback < 0.3 * len(case["A"])  # FISTA itself certified most of them
+
+
+@needs_numba
+def test_compiled_projection_matches_numpys_and_is_feasible() -> None:
+    rng = np.random.default_rng(4)
+    v = rng.normal(0.2, 0.6, (500, 2 * 14)) * rng.uniform(0, 3, (500, 1))
+    out = np.empty(28)
+    for row in v:
+        qp_compiled._project(row, 2, 14, out)
+        np.testing.assert_allclose(out, qp.project_capped_simplex(row.reshape(2, 14)).ravel(), atol=1e-15)
+        assert out.min() >= 0 and out[:14].sum() <= 1.0 and out[14:].sum() <= 1.0
