@@ -57,10 +57,6 @@ FISTA_ITER = 60
 #: past that the active set (a step costs about 3 FISTA iterations, a warm start needs ~4 steps)
 #: settles the rest for less. 0.1 to 0.4 measure alike on synthetic and planner batches.
 FISTA_MIN_GAIN = 0.2
-#: Most iterations of the compiled FISTA phase (`core.qp_compiled`) per instance: an instance runs
-#: only until its verdict is certified, so the cap bounds the work on the hard (near-boundary) ones,
-#: which the active-set method then settles.
-COMPILED_FISTA_ITER = 90
 #: Start the active set from the WARM_COLUMNS largest entries of the best FISTA point instead of
 #: from μ = 0: about half the steps. More columns than d risk a dependent free set (inexact EQP).
 WARM_START = True
@@ -563,7 +559,7 @@ def _iterate(
 
     With `eps_n` (the verdict test of `resists`, normalised ε per instance) the FISTA phase is the
     compiled one of `core.qp_compiled` when numba is there: each instance on its own until its
-    verdict is certified or `COMPILED_FISTA_ITER` iterations are spent.
+    verdict is certified or `fista_iter` iterations are spent (no early stop of the whole phase).
 
     Works through the batch in equal blocks of at most BLOCK instances, so each block's working
     arrays stay in cache (50 000 instances at once run ~1.2× slower per instance), while blocks
@@ -587,7 +583,7 @@ def _iterate(
         if eps_n is not None and qp_compiled.available() and fista_iter > 0:
             qp_compiled.fista(part.A, part.y, view.mu, view.upper, view.lower, view.resolved,
                               np.ascontiguousarray(eps_n[start:stop]), part.G, part.K, CHUNK,
-                              min(fista_iter, COMPILED_FISTA_ITER), MARGIN, WHITEN_RIDGE)
+                              fista_iter, MARGIN, WHITEN_RIDGE)
         else:
             _fista(part, view, done_part, fista_iter)
         # Warm from the FISTA point (half the steps), then cold from μ = 0 for the few a warm free
