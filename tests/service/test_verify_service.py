@@ -54,3 +54,17 @@ def test_verify_asking_for_too_many_trials_is_a_422_naming_both_fields(client):
     body = assert_problem(client.post("/v1/jobs", json=spec), 422)
     assert "TASKGRASP_MAX_SIM_TRIALS" in body["detail"] and "10000" in body["detail"]
     assert {e["field"] for e in body["errors"]} == {"verify.top_k", "verify.trials"}
+
+
+def test_openapi_documents_verify_and_sim(client):
+    schemas = client.get("/openapi.json").json()["components"]["schemas"]
+    verify = schemas["VerifySpec"]["properties"]
+    for name in ("top_k", "trials", "rerank", "timestep", "closing_speed", "slip_distance", "max_rotation",
+                 "closing_shift", "closing_rotation", "settle_time", "ramp_time", "hold_time"):
+        assert verify[name].get("description"), name
+    assert set(schemas["SimOutcomes"]["properties"]) == {
+        "held", "slipped", "rotated", "moved_while_closing", "missed", "stay_out_touched"}
+    grasp = next(v for k, v in schemas.items() if k.startswith("Grasp") and "sim" in v.get("properties", {}))
+    assert grasp["properties"]["sim"].get("description")
+    plan_result = next(v for k, v in schemas.items() if k.startswith("PlanResult"))
+    assert plan_result["properties"]["order"]["enum"] == ["quality", "sim"]
