@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import threading
+from pathlib import Path
 
 import pytest
 
@@ -13,11 +16,33 @@ from core.examples import example_task
 pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
 
 
+#: Set in the fresh interpreter that `elsewhere` starts.
+_ALONE = "TASKGRASP_TEST_FORKED_ALONE"
+
+
+def elsewhere(request: pytest.FixtureRequest) -> bool:
+    """Run this test in a fresh interpreter when this one runs other threads, where nothing forks.
+
+    In the whole suite, other modules' session services keep threads (log pumps, Playwright)
+    alive in the pytest process. Returns True when the test ran (and passed) there: the caller
+    returns at once; False means run it here.
+    """
+    if forked.can_fork() or os.environ.get(_ALONE):
+        return False
+    command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", request.node.nodeid]
+    run = subprocess.run(command, cwd=Path(__file__).resolve().parents[1], env={**os.environ, _ALONE: "1"},
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, f"in a fresh interpreter:\n{run.stdout[-4000:]}\n{run.stderr[-2000:]}"
+    return True
+
+
 def _square_and_pid(k: int) -> tuple[int, int]:
     return k * k, os.getpid()
 
 
-def test_jobs_are_shared_round_robin_and_yielded_in_order() -> None:
+def test_jobs_are_shared_round_robin_and_yielded_in_order(request) -> None:
+    if elsewhere(request):
+        return
     assert forked.can_fork(), "the test process runs other threads: nothing here would fork"
     with forked.RoundRobin(_square_and_pid, 7, 3) as results:
         got = list(results)
@@ -28,7 +53,9 @@ def test_jobs_are_shared_round_robin_and_yielded_in_order() -> None:
     assert pids[4] == pids[1] and pids[5] == pids[2]
 
 
-def test_a_copy_that_dies_leaves_its_jobs_to_this_process() -> None:
+def test_a_copy_that_dies_leaves_its_jobs_to_this_process(request) -> None:
+    if elsewhere(request):
+        return
     def work(k: int) -> int:
         if forked._IN_COPY and k == 3:
             os._exit(9)  # killed mid-way: job 1 was delivered, 3 and 5 were not
@@ -38,7 +65,9 @@ def test_a_copy_that_dies_leaves_its_jobs_to_this_process() -> None:
         assert list(results) == [100, 101, 102, 103, 104, 105]
 
 
-def test_an_error_in_a_copy_is_raised_here() -> None:
+def test_an_error_in_a_copy_is_raised_here(request) -> None:
+    if elsewhere(request):
+        return
     def work(k: int) -> int:
         if k == 3:
             raise ValueError("job 3 cannot be done")
@@ -48,7 +77,9 @@ def test_an_error_in_a_copy_is_raised_here() -> None:
         list(results)
 
 
-def test_leaving_early_kills_and_reaps_the_copies() -> None:
+def test_leaving_early_kills_and_reaps_the_copies(request) -> None:
+    if elsewhere(request):
+        return
     rr = forked.RoundRobin(_square_and_pid, 50, 2)
     with rr as results:
         next(results)
@@ -80,7 +111,9 @@ def _without_timings(result) -> dict:
 
 
 @pytest.mark.parametrize("name", ["tweezers", "spray_bottle"])
-def test_plan_on_several_processes_equals_the_one_process_plan(name: str, monkeypatch) -> None:
+def test_plan_on_several_processes_equals_the_one_process_plan(name: str, monkeypatch, request) -> None:
+    if elsewhere(request):
+        return
     used = []
     original = forked.RoundRobin.__enter__
 
