@@ -34,8 +34,8 @@ except ImportError:  # pragma: no cover - numba is a dependency; this keeps the 
 
 log = logging.getLogger(__name__)
 
-#: Answers of `TriangleBVH.overlap`.
-MISS, HIT, UNSURE = 0, 1, 2
+#: Answers of `TriangleBVH.overlap` (SKIPPED: not looked at, its group has a HIT already).
+MISS, HIT, UNSURE, SKIPPED = 0, 1, 2, 3
 
 #: Boxes closer than this to touching (m, along the best separating axis, or in penetration depth)
 #: are UNSURE and left to python-fcl. 1 µm: 60× libccd's zero-length threshold (~1.5e-8 m), 10⁴× the
@@ -268,11 +268,19 @@ def _near(c, R, h, tris, lo, hi, left, right, start, count, margin, out):
 
 
 @_jit
-def _overlap(centres, rotations, halves, tris, lo, hi, left, right, start, count, margin, out):
-    """MISS / HIT / UNSURE of every box against the triangles (see the module docstring)."""
+def _overlap(centres, rotations, halves, group, tris, lo, hi, left, right, start, count, margin, out):
+    """MISS / HIT / UNSURE of every box against the triangles (see the module docstring).
+
+    Boxes come in groups (ascending `group`); once a box of a group is a HIT, the group's later
+    boxes are SKIPPED.
+    """
     stack = np.empty(_STACK, np.int64)
     ext = np.empty(3)
+    hit_group = -1
     for b in range(centres.shape[0]):
+        if group[b] == hit_group:
+            out[b] = SKIPPED
+            continue
         c, R, h = centres[b], rotations[b], halves[b]
         _extents(R, h, ext)
         code = MISS
@@ -296,6 +304,8 @@ def _overlap(centres, rotations, halves, tris, lo, hi, left, right, start, count
                 stack[depth + 1] = left[node]
                 depth += 2
         out[b] = code
+        if code == HIT:
+            hit_group = group[b]
 
 
 class TriangleBVH:
@@ -317,7 +327,9 @@ class TriangleBVH:
         self._tris = np.ascontiguousarray(tris[order])
         self._nodes = _build(self._tris.min(axis=1), self._tris.max(axis=1), codes, LEAF_SIZE)
 
-    def overlap(self, centres: np.ndarray, rotations: np.ndarray, halves: np.ndarray) -> np.ndarray:
+    def overlap(
+        self, centres: np.ndarray, rotations: np.ndarray, halves: np.ndarray, group: np.ndarray | None = None
+    ) -> np.ndarray:
         """Overlap of n solid boxes with the triangles.
 
         Parameters
@@ -328,19 +340,23 @@ class TriangleBVH:
             Box axes as columns (orthonormal).
         halves : (n, 3) or (3,) float
             Half extents along the box axes, metres.
+        group : (n,) int, optional
+            Ascending group of each box (e.g. the pose of a gripper box) when only whether some
+            box of a group overlaps matters: after a group's first HIT its other boxes are SKIPPED.
 
         Returns
         -------
         (n,) int8
-            `MISS`, `HIT` or `UNSURE` per box.
+            `MISS`, `HIT`, `UNSURE` or `SKIPPED` per box.
         """
         centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 3)
         n = len(centres)
         rotations = np.ascontiguousarray(np.broadcast_to(rotations, (n, 3, 3)), dtype=np.float64)
         halves = np.ascontiguousarray(np.broadcast_to(halves, (n, 3)), dtype=np.float64)
+        group = np.arange(n) if group is None else np.ascontiguousarray(group, dtype=np.int64)
         out = np.empty(n, np.int8)
         if n and len(self._tris):
-            _overlap(centres, rotations, halves, self._tris, *self._nodes, SURE_MARGIN_M, out)
+            _overlap(centres, rotations, halves, group, self._tris, *self._nodes, SURE_MARGIN_M, out)
         else:
             out[:] = MISS
         return out

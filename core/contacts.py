@@ -508,7 +508,7 @@ class StayOutZone:
         grasp, rotation, centre = self._slabs(contacts, tcp_frames(axes, approaches), near)
         half = np.array([tol.PATCH_DEPTH, gripper.finger_width, gripper.finger_depth]) / 2
         if self._sat is not None:
-            code = self._sat.overlap(centre, rotation, half)
+            code = self._sat.overlap(centre, rotation, half, group=grasp)
         else:
             code = np.full(len(grasp), bvh.UNSURE, dtype=np.int8)
         touched = hit.copy()

@@ -215,8 +215,9 @@ class CollisionChecker:
 
         pose, box = np.nonzero(near)  # pose-major: a pose's boxes in gripper order
         if self._sat is not None:
-            code = self._sat.overlap(world[pose, box, :3, 3], world[pose, box, :3, :3], self._box_halves[box])
-            self.stats["sat_boxes"] += int(np.count_nonzero(code != bvh.UNSURE))
+            code = self._sat.overlap(world[pose, box, :3, 3], world[pose, box, :3, :3], self._box_halves[box],
+                                     group=pose)
+            self.stats["sat_boxes"] += int(np.count_nonzero((code == bvh.HIT) | (code == bvh.MISS)))
         else:
             code = np.full(len(pose), bvh.UNSURE, dtype=np.int8)
         hit = np.zeros(n, dtype=bool)
