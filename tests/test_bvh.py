@@ -151,3 +151,13 @@ def test_stay_out_touch_compiled_equals_fcl_only(name: str, monkeypatch: pytest.
     reference = StayOutZone(mesh, ctx.stay_out.faces).touched(contacts, a, b, spec.gripper)
     np.testing.assert_array_equal(got, reference)
     assert 0 < reference.sum() < len(reference)
+
+
+def test_a_group_stops_at_its_first_hit() -> None:
+    plate = bvh.TriangleBVH(trimesh.creation.box(extents=(0.1, 0.1, 0.01)).triangles)
+    centres = np.array([[0, 0, 0], [0, 0, 0.5], [0, 0, 0], [0, 0, 0.5], [0, 0, 0]], dtype=float)
+    half = np.full(3, 0.01)
+    each = plate.overlap(centres, np.eye(3), half)
+    grouped = plate.overlap(centres, np.eye(3), half, group=np.array([0, 0, 0, 1, 1]))
+    assert each.tolist() == [bvh.HIT, bvh.MISS, bvh.HIT, bvh.MISS, bvh.HIT]
+    assert grouped.tolist() == [bvh.HIT, bvh.SKIPPED, bvh.SKIPPED, bvh.MISS, bvh.HIT]
