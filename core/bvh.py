@@ -308,6 +308,11 @@ def _overlap(centres, rotations, halves, group, tris, lo, hi, left, right, start
             hit_group = group[b]
 
 
+def _plain(array: np.ndarray, dtype: type = np.float64) -> np.ndarray:
+    """`array` as a C-contiguous, writable array of `dtype` (a copy only where needed)."""
+    return np.require(array, dtype=dtype, requirements=["C", "W"])
+
+
 class TriangleBVH:
     """A fixed set of triangles, ready for `overlap` queries.
 
@@ -349,11 +354,12 @@ class TriangleBVH:
         (n,) int8
             `MISS`, `HIT`, `UNSURE` or `SKIPPED` per box.
         """
-        centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 3)
+        # C-contiguous and writable, whatever the caller passed: one compiled signature for all
+        centres = _plain(np.asarray(centres, dtype=np.float64).reshape(-1, 3))
         n = len(centres)
-        rotations = np.ascontiguousarray(np.broadcast_to(rotations, (n, 3, 3)), dtype=np.float64)
-        halves = np.ascontiguousarray(np.broadcast_to(halves, (n, 3)), dtype=np.float64)
-        group = np.arange(n) if group is None else np.ascontiguousarray(group, dtype=np.int64)
+        rotations = _plain(np.broadcast_to(rotations, (n, 3, 3)))
+        halves = _plain(np.broadcast_to(halves, (n, 3)))
+        group = np.arange(n) if group is None else _plain(group, np.int64)
         out = np.empty(n, np.int8)
         if n and len(self._tris):
             _overlap(centres, rotations, halves, group, self._tris, *self._nodes, SURE_MARGIN_M, out)
@@ -372,9 +378,7 @@ class TriangleBVH:
         """
         import fcl
 
-        c = np.ascontiguousarray(centre, dtype=np.float64)
-        R = np.ascontiguousarray(rotation, dtype=np.float64)
-        h = np.ascontiguousarray(half, dtype=np.float64)
+        c, R, h = _plain(centre), _plain(rotation), _plain(half)
         index = np.empty(len(self._tris), np.int64)
         found = _near(c, R, h, self._tris, *self._nodes, SURE_MARGIN_M, index)
         if not found:

@@ -581,7 +581,8 @@ def _iterate(
             return done(up, lo, index + start)
 
         if eps_n is not None and qp_compiled.available() and fista_iter > 0:
-            qp_compiled.fista(part.A, part.y, view.mu, view.upper, view.lower, view.resolved,
+            inputs = (np.ascontiguousarray(part.A), np.ascontiguousarray(part.y))  # one compiled signature
+            qp_compiled.fista(*inputs, view.mu, view.upper, view.lower, view.resolved,
                               np.ascontiguousarray(eps_n[start:stop]), part.G, part.K, CHUNK,
                               fista_iter, MARGIN, WHITEN_RIDGE)
         else:

@@ -161,3 +161,17 @@ def test_a_group_stops_at_its_first_hit() -> None:
     grouped = plate.overlap(centres, np.eye(3), half, group=np.array([0, 0, 0, 1, 1]))
     assert each.tolist() == [bvh.HIT, bvh.MISS, bvh.HIT, bvh.MISS, bvh.HIT]
     assert grouped.tolist() == [bvh.HIT, bvh.SKIPPED, bvh.SKIPPED, bvh.MISS, bvh.HIT]
+
+
+def test_warm_up_compiles_every_signature_a_plan_needs() -> None:
+    """A worker warms the kernels before it forks work horses: a plan must not compile more."""
+    from core import plan, qp_compiled
+
+    bvh.warm_up()
+    qp_compiled.warm_up()
+    kernels = [bvh._overlap, bvh._near, bvh._build, qp_compiled.fista]
+    small = {"sampling": {"num_grasps": 30}, "robustness": {"num_perturbations": 20}}
+    for name in NAMES:  # stay-out zones, pivots, free wrenches; 1 and 2 processes
+        plan(f"example:{name}", {**example_task(name), **small}, workers=1)
+        plan(f"example:{name}", small, workers=2)
+    assert [len(k.signatures) for k in kernels] == [1, 1, 1, 1]
