@@ -40,6 +40,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         return 2
 
     layout = "{desc:<24}{percentage:3.0f}%|{bar}| {elapsed}"
+    tqdm.monitor_interval = 0  # no monitor thread: the planner forks onto the other cores only alone
     with tqdm(total=100, file=sys.stderr, unit="%", bar_format=layout) as bar:
 
         def progress(stage: str, fraction: float, grasps: list) -> None:

@@ -128,3 +128,30 @@ def test_plan_on_several_processes_equals_the_one_process_plan(name: str, monkey
         assert _without_timings(plan(f"example:{name}", spec, workers=workers)) == one
     assert used == [1, 2, 3]
     assert len(one["grasps"]) > 25  # more than one chunk to share out
+
+
+_CLI_RECORDING_WORKERS = """
+import sys
+from core import forked
+used = []
+enter = forked.RoundRobin.__enter__
+def spy(self):
+    used.append(self.workers)
+    return enter(self)
+forked.RoundRobin.__enter__ = spy
+from api.cli import main
+code = main(sys.argv[1:])
+print("workers used:", used, file=sys.stderr)
+sys.exit(code)
+"""
+
+
+def test_taskgrasp_plan_shares_the_robustness_stage_over_the_cores(tmp_path) -> None:
+    """The CLI's progress bar must not start a thread (it would keep the plan on one core)."""
+    out = tmp_path / "result.json"
+    env = {**os.environ, "TASKGRASP_PLAN_WORKERS": "2"}
+    proc = subprocess.run([sys.executable, "-c", _CLI_RECORDING_WORKERS, "plan", "example:tweezers",
+                           "--out", str(out)], capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert "workers used: [2]" in proc.stderr, proc.stderr[-2000:]
+    assert out.is_file()
