@@ -37,7 +37,9 @@ DOWN_TIMEOUT_S = 8.0
 #: How long Redis stays down (beyond the checks), s.
 OUTAGE_S = 5.0
 #: A job of several seconds, running while Redis goes away.
-RUNNING = {"sampling": {"num_grasps": 60, "seed": 11}, "robustness": {"num_perturbations": 600}}
+#: Still running when Redis stops: the largest job the work limit allows, planned on one core
+#: (several seconds even with the compiled kernels).
+RUNNING = {"sampling": {"num_grasps": 100, "seed": 11}, "robustness": {"num_perturbations": 1000}}
 
 
 def compose_redis_args(data_dir: Path) -> list[str]:
@@ -74,7 +76,7 @@ def test_redis_outage_gives_quick_503s_and_everything_recovers_with_jobs_kept(tm
     rs = start_compose_redis(tmp_path, port, data, "redis")
     url = f"redis://127.0.0.1:{port}/0"
     env = child_env(REDIS_URL=url, TASKGRASP_STORE_DIR=str(tmp_path / "store"),
-                    TASKGRASP_SSE_KEEPALIVE_S="1")
+                    TASKGRASP_SSE_KEEPALIVE_S="1", TASKGRASP_PLAN_WORKERS="1")
     workers = start_workers(1, env, tmp_path)
     api_port = free_port()
     api = start_process([sys.executable, "-m", "api.cli", "serve", "--port", str(api_port), "--workers", "0"],
