@@ -15,7 +15,8 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     TASKGRASP_STORE_DIR=/data \
-    TASKGRASP_FRONTEND_DIR=/app/frontend
+    TASKGRASP_FRONTEND_DIR=/app/frontend \
+    NUMBA_CACHE_DIR=/tmp/numba-cache
 WORKDIR /app
 # Exact versions first (requirements.lock, hashes checked), then the package itself without deps.
 COPY requirements.lock ./

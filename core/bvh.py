@@ -27,10 +27,7 @@ import logging
 
 import numpy as np
 
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a dependency; this keeps the fcl path usable
-    numba = None
+from core import compiled
 
 log = logging.getLogger(__name__)
 
@@ -56,11 +53,10 @@ _STACK = 256
 
 def available() -> bool:
     """Whether the compiled kernels can run (numba importable)."""
-    return numba is not None
+    return compiled.available()
 
 
-def _jit(function):
-    return numba.njit(cache=True, nogil=True)(function) if numba is not None else function
+_jit = compiled.jit
 
 
 def _morton(centroid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

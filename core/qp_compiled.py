@@ -16,19 +16,15 @@ from __future__ import annotations
 
 import numpy as np
 
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a dependency; core.qp falls back to numpy
-    numba = None
+from core import compiled
 
 
 def available() -> bool:
     """Whether the compiled phase can run (numba importable)."""
-    return numba is not None
+    return compiled.available()
 
 
-def _jit(function):
-    return numba.njit(cache=True, nogil=True)(function) if numba is not None else function
+_jit = compiled.jit
 
 
 @_jit

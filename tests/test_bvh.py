@@ -175,3 +175,22 @@ def test_warm_up_compiles_every_signature_a_plan_needs() -> None:
         plan(f"example:{name}", {**example_task(name), **small}, workers=1)
         plan(f"example:{name}", small, workers=2)
     assert [len(k.signatures) for k in kernels] == [1, 1, 1, 1]
+
+
+def test_kernels_compile_where_no_cache_location_is_writable(tmp_path) -> None:
+    """A read-only install without a writable home still plans (compiling per process), and says so."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_LOCATOR_CLASSES": "_UserProvidedCacheLocator",
+           "NUMBA_CACHE_DIR": str(tmp_path / "a-file" / "cache")}
+    (tmp_path / "a-file").write_text("not a directory")
+    code = ("import logging; logging.basicConfig();"
+            "from core import bvh; bvh.warm_up();"
+            "import numpy as np; tri = np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0.0]]]);"
+            "print(bvh.TriangleBVH(tri).overlap(np.zeros((1, 3)), np.eye(3), np.ones(3)).tolist())")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == f"[{bvh.HIT}]"
+    assert "numba cannot cache" in proc.stderr and "NUMBA_CACHE_DIR" in proc.stderr
