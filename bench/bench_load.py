@@ -105,11 +105,20 @@ def run_load(base: str, redis_url: str, queue: str, store_dir: Path, jobs: int, 
     return summary
 
 
+#: Longest wait for RQ's registries to settle before the audit, s.
+SETTLE_S = 10.0
+
+
 def audit(base: str, redis_url: str, queue: str, store_dir: Path, runs: list[dict],
           headers: dict[str, str]) -> dict[str, Any]:
     """Check every run's job succeeded exactly once, from the API, the store and RQ's registries."""
     r = redis.Redis.from_url(redis_url)
     q = Queue(queue, connection=r, serializer=JSONSerializer)
+    # RQ files a job as finished just after its function returned, i.e. a few ms after the job's
+    # result event reached its client: give the last jobs' bookkeeping a moment (bounded).
+    deadline = time.monotonic() + SETTLE_S
+    while (StartedJobRegistry(queue=q).count or q.count) and time.monotonic() < deadline:
+        time.sleep(0.05)
     finished = set(FinishedJobRegistry(queue=q).get_job_ids())
     failed = set(FailedJobRegistry(queue=q).get_job_ids())
     started = set(StartedJobRegistry(queue=q).get_job_ids())
