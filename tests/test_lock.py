@@ -109,7 +109,7 @@ def test_runtime_lock_is_the_test_lock_without_the_test_tools():
         assert name not in runtime, name
 
 
-def test_the_service_imports_only_locked_runtime_packages():
+def test_the_runtime_lock_holds_everything_the_runtime_requirements_pull_in():
     """Every distribution the runtime requirements pull in (here) is in the runtime lock."""
     runtime = parse_lock(RUNTIME_LOCK)
     missing, todo, seen = [], [(r, ()) for r in project_requirements()], set()
