@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 import tomllib
 from importlib import metadata
 from pathlib import Path
@@ -162,3 +163,14 @@ def test_every_install_path_installs_from_a_lock():
     script = (ROOT / "scripts" / "test.sh").read_text()
     assert "--require-hashes -r requirements-test.lock" in script
     assert "lock.sh --check" in script
+
+
+@pytest.mark.parametrize("lock", sorted(LOCKS))
+def test_the_lock_was_made_from_this_pyprojects_requirements(lock):
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from lock_inputs import lock_inputs
+
+    lines = LOCKS[lock][0].read_text().splitlines()
+    header = [ln for ln in lines if ln.startswith("# pyproject.toml inputs")]
+    assert header == [f"# pyproject.toml inputs sha256: {lock_inputs(ROOT / 'pyproject.toml')}"], (
+        "pyproject.toml's requirements changed since the lock was made: run 'bash scripts/lock.sh'")
