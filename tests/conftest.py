@@ -206,14 +206,25 @@ def service(redis_server, tmp_path_factory) -> Iterator[Service]:
         TASKGRASP_MAX_EVALUATIONS=str(1000 * 1000),
         TASKGRASP_MAX_SAMPLING_ITERATIONS=str(100_000),
     )
+    with running_service(redis_server.url, log_dir, env, workers=2) as svc:
+        yield svc
+
+
+@contextlib.contextmanager
+def running_service(redis_url: str, log_dir: Path, env: dict[str, str], workers: int,
+                    name: str = "") -> Iterator[Service]:
+    """`workers` real `taskgrasp worker`s and the API (`serve --workers 0`) on `env`, stopped after.
+
+    The store is ``env["TASKGRASP_STORE_DIR"]``; process logs go to `log_dir`, named after `name`.
+    """
     port = free_port()
-    svc = Service(f"http://127.0.0.1:{port}", redis_server.url, store, env, log_dir)
+    prefix = f"{name}-" if name else ""
+    svc = Service(f"http://127.0.0.1:{port}", redis_url, Path(env["TASKGRASP_STORE_DIR"]), env, log_dir)
     try:
-        svc.procs += start_workers(2, env, log_dir)
-        api = start_process([sys.executable, "-m", "api.cli", "serve", "--port", str(port), "--workers", "0"],
-                            log_dir, "api", env=env, cwd=REPO)
-        svc.procs.append(api)
-        wait_ready(svc.base_url, svc.procs, workers=2)
+        svc.procs += start_workers(workers, env, log_dir, prefix=f"{prefix}worker")
+        svc.procs.append(start_process([sys.executable, "-m", "api.cli", "serve", "--port", str(port),
+                                        "--workers", "0"], log_dir, f"{prefix}api", env=env, cwd=REPO))
+        wait_ready(svc.base_url, svc.procs, workers=workers)
         yield svc
     finally:
         for p in reversed(svc.procs):

@@ -12,14 +12,17 @@ from __future__ import annotations
 
 import base64
 import json
-import sys
 import zlib
 from collections.abc import Iterator
 
 import httpx
 import pytest
 import redis
-from conftest import REPO, Service, child_env, free_port, start_process, start_workers, wait_ready
+from conftest import (
+    Service,
+    child_env,
+    running_service,
+)
 from svc_helpers import SMALL, assert_problem, example_spec, iter_events, wait_status
 
 pytestmark = pytest.mark.service
@@ -42,17 +45,8 @@ def keyed(redis_server, tmp_path_factory) -> Iterator[Service]:
     env = child_env(REDIS_URL=redis_server.url, TASKGRASP_STORE_DIR=str(store), TASKGRASP_QUEUE="test-keyed",
                     TASKGRASP_API_KEY=KEY, TASKGRASP_CORS_ORIGINS=f"{ORIGIN}, http://other.example",
                     TASKGRASP_JOB_TIMEOUT_S=str(JOB_TIMEOUT_S))
-    port = free_port()
-    svc = Service(f"http://127.0.0.1:{port}", redis_server.url, store, env, log_dir)
-    try:
-        svc.procs += start_workers(1, env, log_dir, prefix="keyed-worker")
-        svc.procs.append(start_process([sys.executable, "-m", "api.cli", "serve", "--port", str(port),
-                                        "--workers", "0"], log_dir, "keyed-api", env=env, cwd=REPO))
-        wait_ready(svc.base_url, svc.procs, workers=1)
+    with running_service(redis_server.url, log_dir, env, workers=1, name="keyed") as svc:
         yield svc
-    finally:
-        for p in reversed(svc.procs):
-            p.stop()
 
 
 @pytest.fixture

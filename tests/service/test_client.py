@@ -21,7 +21,12 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 import yaml
-from conftest import REPO, Service, child_env, free_port, start_process, start_workers, wait_ready
+from conftest import (
+    REPO,
+    Service,
+    child_env,
+    running_service,
+)
 from svc_helpers import LONG, SMALL, box_stl, iter_events
 
 from api.client import (
@@ -373,17 +378,8 @@ def keyed(redis_server, tmp_path_factory) -> Iterator[Service]:
     log_dir = tmp_path_factory.mktemp("client-keyed")
     env = child_env(REDIS_URL=redis_server.url, TASKGRASP_STORE_DIR=str(log_dir / "store"),
                     TASKGRASP_QUEUE="test-client-keyed", TASKGRASP_API_KEY=KEY)
-    port = free_port()
-    svc = Service(f"http://127.0.0.1:{port}", redis_server.url, log_dir / "store", env, log_dir)
-    try:
-        svc.procs += start_workers(1, env, log_dir, prefix="client-keyed-worker")
-        svc.procs.append(start_process([sys.executable, "-m", "api.cli", "serve", "--port", str(port),
-                                        "--workers", "0"], log_dir, "client-keyed-api", env=env, cwd=REPO))
-        wait_ready(svc.base_url, svc.procs, workers=1)
+    with running_service(redis_server.url, log_dir, env, workers=1, name="client-keyed") as svc:
         yield svc
-    finally:
-        for p in reversed(svc.procs):
-            p.stop()
 
 
 def test_api_key_is_sent_on_every_call_including_the_event_stream(keyed):
